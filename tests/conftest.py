@@ -1,0 +1,29 @@
+"""Shared test set-up: offscreen Qt, paths to the shared real data and pydicom's test files."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+KCL_SERIES = SHARED_DATA / "kcl_tse_wire"
+SCREENSHOTS = PROJECT_ROOT / "test-output" / "screenshots"
+
+
+@pytest.fixture(scope="session")
+def kcl_series() -> Path:
+    """The real Philips TSE series (100 frames, 320 x 320), read in place from ../shared/data."""
+    if not KCL_SERIES.is_dir():
+        pytest.skip(f"shared real data not found at {KCL_SERIES}")
+    return KCL_SERIES
+
+
+@pytest.fixture(scope="session")
+def screenshot_dir() -> Path:
+    """Folder where GUI tests save screenshots for people to look at (test-output/screenshots)."""
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    return SCREENSHOTS
