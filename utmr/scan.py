@@ -25,6 +25,7 @@ import numpy as np
 from utmr.errors import UtmrError
 
 PNG_SUFFIXES = (".png",)
+DICOM_SUFFIXES = ("", ".dcm", ".dicom", ".ima")
 MANIFEST_NAME = "manifest.json"
 
 
@@ -103,6 +104,7 @@ class Scan:
     rescale: tuple[float, float] = (1.0, 0.0)
     geometry: list[FrameGeometry] | None = None
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    lost: list[tuple[str, str]] = field(default_factory=list)
     path: Path | None = None
 
     @property
@@ -196,12 +198,17 @@ def read_scan(
     series: str | int | None = None,
     *,
     progress: Callable[[int, int], None] | None = None,
+    skip_bad_frames: bool = False,
 ) -> Scan:
     """Read a DICOM folder, a multi-frame DICOM file or a PNG folder into a :class:`Scan`.
 
     ``series`` picks one series of a folder holding several: its 0-based index in
     :func:`list_series`, its SeriesNumber as text (``"#3"``), its SeriesInstanceUID, or its
     description. ``progress(done, total)`` is called while files are read.
+
+    Non-DICOM files in a DICOM folder are skipped and listed in ``Scan.skipped``. A frame file
+    that cannot be decoded, has no pixel data or has another size raises :class:`ScanError`
+    naming it, unless ``skip_bad_frames``: then it is left out and listed in ``Scan.lost``.
     """
     p = Path(path)
     if not p.exists():
@@ -213,9 +220,12 @@ def read_scan(
     files = _folder_files(p)
     if not files:
         raise ScanError(f"{p}: folder is empty (no frames to read)")
-    if all(f.suffix.lower() in PNG_SUFFIXES or f.name == MANIFEST_NAME for f in files):
-        return _read_png_folder(p, [f for f in files if f.suffix.lower() in PNG_SUFFIXES])
-    return _read_dicom_folder(p, files, series, progress)
+    pngs = [f for f in files if f.suffix.lower() in PNG_SUFFIXES]
+    if pngs and not any(f.suffix.lower() in DICOM_SUFFIXES for f in files):
+        scan = _read_png_folder(p, pngs)
+        scan.skipped = [(f.name, "not a PNG frame") for f in files if f not in pngs and f.name != MANIFEST_NAME]
+        return scan
+    return _read_dicom_folder(p, files, series, progress, skip_bad_frames)
 
 
 def list_series(path: str | Path) -> list[SeriesInfo]:
@@ -487,7 +497,7 @@ def _summary_defaults(scan: Scan) -> dict[str, Any]:
     }
 
 
-def _read_dicom_folder(folder: Path, files: list[Path], series, progress) -> Scan:
+def _read_dicom_folder(folder: Path, files: list[Path], series, progress, skip_bad_frames: bool) -> Scan:
     datasets, skipped = _read_headers(files, stop_before_pixels=False, progress=progress)
     if not datasets:
         kinds = "; ".join(f"{name}: {why}" for name, why in skipped[:5])
@@ -511,24 +521,42 @@ def _read_dicom_folder(folder: Path, files: list[Path], series, progress) -> Sca
         )
 
     members = sorted(members, key=order)
-    first_file, first = members[0]
+    first = members[0][1]
     spacing = _spacing(first)
-    raws, slopes, intercepts, times, geometry = [], [], [], [], []
+    decoded, lost = [], []
     for f, ds in members:
-        if int(ds.get("NumberOfFrames", 1) or 1) > 1:
-            raise ScanError(f"{f}: a multi-frame file inside a series of single frames; read it on its own")
-        pixels = _pixels(f, ds, str(f))
-        if raws and pixels.shape != raws[0].shape:
-            raise ScanError(
-                f"{f}: frame is {pixels.shape[1]} x {pixels.shape[0]} but {first_file.name} is "
-                f"{raws[0].shape[1]} x {raws[0].shape[0]}; frames of one scan must have one size"
+        try:
+            if int(ds.get("NumberOfFrames", 1) or 1) > 1:
+                raise ScanError(f"{f}: a multi-frame file inside a series of single frames; read it on its own")
+            decoded.append((f, ds, _pixels(f, ds, str(f))))
+        except ScanError as error:
+            if not skip_bad_frames:
+                raise
+            lost.append((f.name, str(error)))
+    if not decoded:
+        raise ScanError(f"{folder}: no frame could be read ({lost[0][1]})")
+    shapes = [pixels.shape for _, _, pixels in decoded]
+    size = shapes[0] if not skip_bad_frames else max(set(shapes), key=shapes.count)
+    reference = next(f for (f, _, _), shape in zip(decoded, shapes) if shape == size)
+    raws, slopes, intercepts, times, geometry, kept = [], [], [], [], [], []
+    for f, ds, pixels in decoded:
+        if pixels.shape != size:
+            message = (
+                f"{f}: frame is {pixels.shape[-1]} x {pixels.shape[0]} but {reference.name} is "
+                f"{size[-1]} x {size[0]}; frames of one scan must have one size"
             )
+            if not skip_bad_frames:
+                raise ScanError(message)
+            lost.append((f.name, message))
+            continue
+        kept.append((f, ds))
         raws.append(pixels)
         slope, intercept = _rescale(ds)
         slopes.append(slope)
         intercepts.append(intercept)
         times.append(_parse_time(ds.get("AcquisitionTime") or ds.get("ContentTime")))
         geometry.append(_geometry(ds))
+    members = kept
     raw = np.stack(raws)
     slope_arr = np.asarray(slopes, dtype=np.float32)[:, None, None]
     intercept_arr = np.asarray(intercepts, dtype=np.float32)[:, None, None]
@@ -551,6 +579,7 @@ def _read_dicom_folder(folder: Path, files: list[Path], series, progress) -> Sca
         rescale=(slopes[0], intercepts[0]),
         geometry=geometry if all(g is not None for g in geometry) else None,
         skipped=skipped,
+        lost=lost,
         path=folder,
     )
 
@@ -662,6 +691,7 @@ def _read_png_folder(folder: Path, files: list[Path]) -> Scan:
         frames,
         pixel_spacing_mm=spacing,
         name=folder.name,
+        header={"bits_stored": int(raw.dtype.itemsize * 8)},
         sources=[f.name for f in files],
         raw=raw,
         rescale=(float(slope), float(intercept)),
