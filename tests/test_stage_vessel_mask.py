@@ -1,0 +1,109 @@
+"""Stage 5, vessel mask: flood fill of a ring, refusals, holes, automatic seed, masked image."""
+
+import cv2
+import numpy as np
+import pytest
+
+from utmr.pipeline.vessel_mask import MaskError, apply_mask, auto_seed, fill_holes, flood_fill_mask
+
+
+def _ring(shape=(80, 100), center=(50, 40), radius=20):
+    image = np.zeros(shape, np.uint8)
+    cv2.circle(image, center, radius, 255, 1)
+    return image
+
+
+def test_seed_inside_a_ring_gives_the_disc():
+    mask = flood_fill_mask(_ring(), (50, 40))
+    assert mask.dtype == bool
+    yy, xx = np.mgrid[:80, :100]
+    r = np.hypot(xx - 50, yy - 40)
+    assert mask[r < 19].all() and not mask[r > 21].any()
+    assert np.pi * 19**2 < mask.sum() < np.pi * 20**2
+
+
+def test_seed_outside_any_contour_is_reported():
+    with pytest.raises(MaskError, match="reaches all four frame borders"):
+        flood_fill_mask(_ring(), (5, 5))
+
+
+def test_open_contour_that_floods_the_frame_is_reported():
+    ring = _ring()
+    ring[38:43, 65:75] = 0
+    with pytest.raises(MaskError, match="four frame borders"):
+        flood_fill_mask(ring, (50, 40))
+
+
+def test_fill_over_the_area_limit_is_reported():
+    image = np.zeros((50, 50), np.uint8)
+    image[:, 45] = 255
+    with pytest.raises(MaskError, match="floods 90 % of the frame \\(limit 50 %\\)"):
+        flood_fill_mask(image, (10, 10), max_area_fraction=0.5)
+
+
+def test_too_small_seed_on_contour_and_outside_frame_are_reported():
+    with pytest.raises(MaskError, match="has only"):
+        flood_fill_mask(_ring(radius=2), (50, 40), min_area_px=50)
+    with pytest.raises(MaskError, match="lies on the contour"):
+        flood_fill_mask(_ring(), (70, 40))
+    with pytest.raises(MaskError, match="outside the 100 x 80 frame"):
+        flood_fill_mask(_ring(), (100.6, 10))
+
+
+def test_holes_inside_the_lumen_are_filled():
+    image = _ring()
+    cv2.circle(image, (45, 40), 3, 255, 1)
+    filled = flood_fill_mask(image, (55, 40))
+    assert filled[40, 45] and filled[40, 48]
+    raw = flood_fill_mask(image, (55, 40), holes=False)
+    assert not raw[40, 45] and not raw[40, 48]
+    assert np.array_equal(fill_holes(raw), filled)
+
+
+def test_a_vessel_touching_two_borders_is_accepted():
+    image = np.zeros((60, 60), np.uint8)
+    image[:, 20] = 255
+    image[:, 35] = 255
+    mask = flood_fill_mask(image, (28, 30))
+    assert mask[:, 21:35].all() and mask.sum() == 60 * 14
+
+
+def test_eight_connectivity_leaks_through_a_diagonal_contour():
+    image = np.zeros((40, 40), np.uint8)
+    cv2.line(image, (0, 39), (39, 0), 255, 1)
+    cv2.rectangle(image, (0, 0), (39, 39), 255, 1)
+    assert flood_fill_mask(image, (5, 5), connectivity=4).sum() < 40 * 40 / 2
+    with pytest.raises(MaskError):
+        flood_fill_mask(image, (5, 5), connectivity=8, max_area_fraction=0.6)
+
+
+def test_region_growing_on_a_gray_image():
+    image = np.full((40, 40), 30, np.uint8)
+    image[10:30, 10:30] = 180
+    image[15, 15] = 170
+    mask = flood_fill_mask(image, (20, 20), edge_map=False, tolerance=15)
+    assert mask.sum() == 400 and mask[15, 15]
+    assert flood_fill_mask(image, (20, 20), edge_map=False, tolerance=5, holes=False).sum() == 399
+
+
+def test_auto_seed_is_the_centre_of_the_widest_bright_region():
+    image = np.full((80, 120), 20, np.uint8)
+    cv2.rectangle(image, (10, 10), (20, 70), 200, -1)
+    cv2.circle(image, (80, 40), 15, 200, -1)
+    assert auto_seed(image) == (80.0, 40.0)
+    contour = np.zeros_like(image)
+    contour[40, :] = 255
+    x, y = auto_seed(image, contour)
+    assert x == 80.0 and y != 40.0 and contour[int(y), int(x)] == 0
+    with pytest.raises(MaskError, match="no bright pixel"):
+        auto_seed(np.zeros((10, 10), np.uint8), threshold=5)
+
+
+def test_apply_mask_zero_and_mean_outside():
+    image = np.arange(16, dtype=np.uint8).reshape(4, 4)
+    mask = np.zeros((4, 4), bool)
+    mask[1:3, 1:3] = True
+    zero = apply_mask(image, mask)
+    assert np.array_equal(zero[mask], image[mask]) and not zero[~mask].any()
+    mean = apply_mask(image, mask, outside="mean")
+    assert np.all(mean[~mask] == round(image[mask].mean()))

@@ -1,0 +1,123 @@
+"""Stage 5: the vessel mask, by flood fill of the closed contour around a seed in the lumen.
+
+The fill starts at a seed ``(x, y)`` px (x = column, y = row, rounded to the nearest pixel). On
+an edge map (nonzero = contour) it fills the zero pixels connected to the seed; on a gray image
+(``edge_map=False``) it fills the pixels within ``tolerance`` gray levels of the seed's level.
+Holes inside the filled region (markers and their edges in the lumen) are then filled too.
+
+A fill that cannot be a vessel is reported with :class:`MaskError` (a ``ValueError`` whose
+message says why), never returned as a mask: a seed outside the frame or on the contour, a fill
+reaching all four frame borders (the seed is outside every closed contour, or the contour is
+open), a fill smaller than ``min_area_px`` or covering more than ``max_area_fraction`` of the
+frame.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+class MaskError(ValueError):
+    """The flood fill did not give a vessel mask; the message says why."""
+
+
+def _pixel(seed_xy, shape) -> tuple[int, int]:
+    x, y = float(seed_xy[0]), float(seed_xy[1])
+    col, row = int(np.floor(x + 0.5)), int(np.floor(y + 0.5))
+    rows, cols = shape
+    if not (0 <= col < cols and 0 <= row < rows):
+        raise MaskError(f"seed ({x:g}, {y:g}) is outside the {cols} x {rows} frame")
+    return col, row
+
+
+def fill_holes(region: np.ndarray) -> np.ndarray:
+    """``region`` (2-D, nonzero = inside) with every hole filled: the pixels not connected to
+    the frame's outside through the complement (4-connected). Returns a bool array."""
+    rows, cols = region.shape
+    padded = np.zeros((rows + 2, cols + 2), dtype=np.uint8)
+    padded[1:-1, 1:-1] = region != 0
+    work = np.zeros((rows + 4, cols + 4), dtype=np.uint8)
+    cv2.floodFill(padded, work, (0, 0), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
+    return padded[1:-1, 1:-1] != 2
+
+
+def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
+                    connectivity: int = 4, holes: bool = True, min_area_px: int = 1,
+                    max_area_fraction: float = 1.0) -> np.ndarray:
+    """The vessel mask (2-D bool) grown from ``seed_xy`` in a uint8 ``image``.
+
+    ``edge_map``: ``image`` is a contour map (nonzero = contour) and the zero pixels connected
+    to the seed are filled; else the pixels within ``tolerance`` gray levels of the seed's.
+    ``connectivity`` is 4 or 8; ``holes`` fills holes in the result. Raises :class:`MaskError`
+    (see the module docstring).
+    """
+    if image.dtype != np.uint8 or image.ndim != 2:
+        raise ValueError(f"flood_fill_mask needs a 2-D uint8 image, got {image.dtype} {image.shape}")
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity}")
+    col, row = _pixel(seed_xy, image.shape)
+    if edge_map and image[row, col] != 0:
+        raise MaskError(f"seed ({seed_xy[0]:g}, {seed_xy[1]:g}) lies on the contour, not inside it")
+    rows, cols = image.shape
+    ff = np.zeros((rows + 2, cols + 2), dtype=np.uint8)
+    diff = 0 if edge_map else int(tolerance)
+    flags = connectivity | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (1 << 8)
+    cv2.floodFill(image, ff, (col, row), 0, diff, diff, flags)
+    region = ff[1:-1, 1:-1]
+    if region[0].any() and region[-1].any() and region[:, 0].any() and region[:, -1].any():
+        raise MaskError(
+            f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) reaches all four frame borders: "
+            "the seed is outside every closed contour, or the contour is open"
+        )
+    mask = fill_holes(region) if holes else region.view(bool)
+    area = int(np.count_nonzero(mask))
+    if area < min_area_px:
+        raise MaskError(f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) has only {area} px "
+                        f"(minimum {min_area_px} px)")
+    fraction = area / float(rows * cols)
+    if fraction > max_area_fraction:
+        raise MaskError(
+            f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) floods {100 * fraction:.0f} % of "
+            f"the frame (limit {100 * max_area_fraction:.0f} %): the contour is not closed"
+        )
+    return mask
+
+
+def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold: int = 0) -> tuple[float, float]:
+    """An automatic seed ``(x, y)`` px: the centre of the widest bright region, i.e. the pixel
+    farthest (Euclidean) from any dark pixel and any contour pixel.
+
+    Bright means above ``threshold`` gray levels in the uint8 ``image`` (0 = Otsu's threshold);
+    ``contour`` (optional, same shape, nonzero = contour) removes contour pixels from the bright
+    region so the seed never lies on one. Raises :class:`MaskError` if nothing is bright.
+    """
+    if image.dtype != np.uint8 or image.ndim != 2:
+        raise ValueError(f"auto_seed needs a 2-D uint8 image, got {image.dtype} {image.shape}")
+    if threshold <= 0:
+        _, bright = cv2.threshold(image, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    else:
+        _, bright = cv2.threshold(image, int(threshold), 255, cv2.THRESH_BINARY)
+    if contour is not None:
+        bright[contour != 0] = 0
+    distance = cv2.distanceTransform(bright, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    _, peak, _, (col, row) = cv2.minMaxLoc(distance)
+    if peak <= 0:
+        raise MaskError("no bright pixel off the contour for an automatic seed "
+                        f"(threshold {'Otsu' if threshold <= 0 else threshold})")
+    return float(col), float(row)
+
+
+def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") -> np.ndarray:
+    """``image`` inside ``mask``; outside it 0 (``outside="zero"``) or the mean gray level
+    inside the mask, rounded (``outside="mean"``). Returns a new uint8 array."""
+    m = mask.view(np.uint8) if mask.dtype == bool else mask
+    if outside == "zero":
+        fill = 0
+    elif outside == "mean":
+        fill = int(round(cv2.mean(image, m)[0]))
+    else:
+        raise ValueError(f"outside must be 'zero' or 'mean', got {outside!r}")
+    out = np.full_like(image, fill)
+    cv2.copyTo(image, m, out)
+    return out
