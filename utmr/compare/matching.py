@@ -91,12 +91,18 @@ def offsets_mm(truth_xy, detections_xy, *, spacing_mm) -> tuple[np.ndarray, np.n
 
 
 def _optimal(dist: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # A prohibitive cost larger than any total of allowed distances: the assignment first
-    # maximises the number of allowed pairs, then minimises their total distance.
-    penalty = 1.0 + 2.0 * float(dist[allowed].sum())
-    rows, cols = linear_sum_assignment(np.where(allowed, dist, penalty))
-    keep = allowed[rows, cols]
-    return rows[keep], cols[keep]
+    # Only points with at least one allowed partner take part, so points out of everyone's
+    # reach cannot change the result. A prohibitive cost larger than any total of allowed
+    # distances makes the assignment first maximise the number of allowed pairs, then
+    # minimise their total distance.
+    rows_in = np.flatnonzero(allowed.any(axis=1))
+    cols_in = np.flatnonzero(allowed.any(axis=0))
+    sub_allowed = allowed[rows_in][:, cols_in]
+    sub_dist = dist[rows_in][:, cols_in]
+    penalty = 1.0 + 2.0 * float(sub_dist[sub_allowed].sum())
+    rows, cols = linear_sum_assignment(np.where(sub_allowed, sub_dist, penalty))
+    keep = sub_allowed[rows, cols]
+    return rows_in[rows[keep]], cols_in[cols[keep]]
 
 
 def _greedy(
