@@ -117,3 +117,13 @@ def test_bad_cutoff_is_a_usage_error(files, value, capsys):
         main(["compare", str(files / "truth.json"), str(files / "det.json"), "--cutoff-mm", value])
     assert caught.value.code == 2
     assert "--cutoff-mm" in capsys.readouterr().err
+
+
+def test_other_scan_name_is_a_warning(files, capsys):
+    other = make("detections", DETECTIONS)
+    other.scan = "another scan"
+    save_points(other, files / "elsewhere.json")
+    rc = main(["compare", str(files / "truth.json"), str(files / "elsewhere.json")])
+    err = capsys.readouterr().err
+    assert rc == 0
+    assert f"warning: {files / 'elsewhere.json'} is for scan 'another scan', {files / 'truth.json'} for 't'" in err

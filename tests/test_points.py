@@ -356,3 +356,45 @@ def test_check_matches_scan_names_each_mismatch():
 def test_points_file_not_written_with_stray_temporaries_on_success(tmp_path):
     save_points(points_from_dict(EXAMPLE), tmp_path / "sub" / "t.json")
     assert os.listdir(tmp_path / "sub") == ["t.json"]
+
+
+def test_empty_points_for_a_real_scan_object(tmp_path):
+    scan_module = pytest.importorskip("utmr.scan")
+    scan = scan_module.Scan.from_arrays(
+        np.zeros((3, 48, 64), dtype=np.float32), pixel_spacing_mm=(0.5, 0.25), name="arrays"
+    )
+    pts = empty_points_for_scan(scan, "detections")
+    assert pts.image_size == (64, 48) and pts.pixel_spacing_mm == (0.5, 0.25)
+    assert [f.source for f in pts.frames] == list(scan.sources) and pts.scan == "arrays"
+    check_matches_scan(pts, scan)
+    taller = scan_module.Scan.from_arrays(np.zeros((3, 64, 48), dtype=np.float32), pixel_spacing_mm=(0.5, 0.25))
+    with pytest.raises(PointsFileError, match=r"image_size \[64, 48\] but the scan is \[48, 64\]"):
+        check_matches_scan(pts, taller, path="det.json")
+
+
+def test_truth_template_for_the_real_series(kcl_series, tmp_path):
+    from utmr.scan import read_scan
+
+    scan = read_scan(kcl_series)
+    truth = empty_points_for_scan(scan, "truth")
+    assert truth.n_frames == 100 and truth.image_size == (320, 320)
+    assert truth.pixel_spacing_mm == (0.9375, 0.9375)
+    assert truth.frames[0].source == "IM_0011" and truth.frames[99].source == "IM_0110"
+    path = save_points(truth, tmp_path / "truth.json")
+    check_matches_scan(load_points(path), scan, path=path)
+
+
+def test_points_file_built_by_hand_round_trips(tmp_path):
+    pts = PointsFile(
+        kind="detections",
+        scan="s",
+        image_size=(10, 20),
+        pixel_spacing_mm=(0.5, 0.75),
+        frames=[FramePoints(0, "a", [[1.5, 2.25]], extra={"seconds": 0.01}), FramePoints(1, "b", [])],
+        extra={"params": {"k": 1}},
+    )
+    doc = points_to_dict(pts)
+    assert doc["image_size"] == [10, 20] and doc["pixel_spacing_mm"] == [0.5, 0.75]
+    assert doc["frames"][0] == {"frame": 0, "source": "a", "points": [[1.5, 2.25]], "seconds": 0.01}
+    assert doc["params"] == {"k": 1} and "status" not in doc["frames"][1]
+    assert load_points(save_points(pts, tmp_path / "d.json")) == pts

@@ -9,7 +9,8 @@ Loading validates everything this module knows and refuses a bad file with a
 :class:`PointsFileError` that names the file and the field. Keys it does not know are kept in
 ``extra`` (top level and per frame) and written back unchanged, so other writers' additions
 survive a load/save round trip. Writing is atomic (:mod:`utmr.atomic`) and refuses to replace an
-existing file unless ``force``.
+existing file unless ``force``. A missing ``scan`` or frame ``source`` reads as ``""``; a
+``"status"`` of ``null`` as no status.
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 HELP = "match detections to truth frame by frame, print the summary and write a report folder"
@@ -59,18 +60,26 @@ def run(args) -> int:
 
     truth = load_points(args.truth)
     labels = _labels(args.detections, args.label)
-    scores = [
-        score_run(
-            truth,
-            load_points(path),
-            cutoff_mm=args.cutoff_mm,
-            method=args.method,
-            label=label,
-            truth_name=str(args.truth),
-            detections_name=str(path),
+    scores = []
+    for path, label in zip(args.detections, labels):
+        detections = load_points(path)
+        if detections.scan != truth.scan:
+            print(
+                f"utmr compare: warning: {path} is for scan {detections.scan!r}, "
+                f"{args.truth} for {truth.scan!r}",
+                file=sys.stderr,
+            )
+        scores.append(
+            score_run(
+                truth,
+                detections,
+                cutoff_mm=args.cutoff_mm,
+                method=args.method,
+                label=label,
+                truth_name=str(args.truth),
+                detections_name=str(path),
+            )
         )
-        for path, label in zip(args.detections, labels)
-    ]
     if args.out:
         write_report(scores, args.out, force=args.force)
     for score in scores:
