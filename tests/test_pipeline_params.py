@@ -51,8 +51,10 @@ def test_replace_is_validated_and_leaves_the_original_alone():
         p.replace({"edges.low_threshold": 1200})
     with pytest.raises(PresetError, match="unknown parameter 'edges.nope'"):
         p.replace({"edges.nope": 1})
-    with pytest.raises(PresetError, match="risk: danger_mm 5 must not exceed medium_mm 2.5"):
+    with pytest.raises(PresetError, match="risk: danger_mm 5 must be below medium_mm 2.5"):
         p.replace({"risk.danger_mm": 5.0})
+    with pytest.raises(PresetError, match="risk: medium_mm 4 must be below safe_mm 4"):
+        p.replace({"risk.medium_mm": 4.0})
     with pytest.raises(TypeError):
         p["edges"]["low_threshold"] = 1
 

@@ -63,6 +63,8 @@ def _resolve_templates(value: tuple[TemplateRef, ...], base_dir: Path | None) ->
 def _check_order(stage: Stage, values: Mapping[str, Any]) -> str | None:
     names = stage.ordered
     for a, b in zip(names, names[1:]):
+        if stage.strict_order and values[a] >= values[b]:
+            return f"{a} {_num(values[a])} must be below {b} {_num(values[b])}"
         if values[a] > values[b]:
             return f"{a} {_num(values[a])} must not exceed {b} {_num(values[b])}"
     return None

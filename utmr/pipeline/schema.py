@@ -106,7 +106,8 @@ class Param:
 class Stage:
     """One stage of the chain: its ``name`` (the key in presets and ``--set`` paths), a
     ``label`` for people, a ``help`` line and its ``params``. ``ordered`` names parameters whose
-    values must not decrease in the order given (e.g. ``danger_mm <= medium_mm <= safe_mm``).
+    values must not decrease in the order given (``strict_order``: must increase, e.g.
+    ``danger_mm < medium_mm < safe_mm``).
     ``default_enabled`` is whether the stage is on in :meth:`Params.defaults`."""
 
     name: str
@@ -116,6 +117,7 @@ class Stage:
     can_disable: bool = True
     default_enabled: bool = True
     ordered: tuple[str, ...] = ()
+    strict_order: bool = False
 
     def param(self, name: str) -> Param:
         for p in self.params:
@@ -448,7 +450,7 @@ SCHEMA: tuple[Stage, ...] = (
                _p("safe_mm", "float", 4.0, 0.0, 50.0, 0.1, unit="mm",
                  help="At or above this distance: green."),
            ],
-           ordered=("danger_mm", "medium_mm", "safe_mm")),
+           ordered=("danger_mm", "medium_mm", "safe_mm"), strict_order=True),
 )
 
 STAGE_NAMES: tuple[str, ...] = tuple(s.name for s in SCHEMA)

@@ -1,0 +1,169 @@
+"""The chain: markers found where placed, pass-through of switched-off stages, caching, reasons,
+no exceptions on degenerate frames, the detections entry."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from utmr.pipeline import IMAGE_NAMES, Chain, Params
+from utmr.pipeline.markers import cut_template, save_template
+from utmr.pipeline.schema import STAGE_NAMES
+
+SHAPE = (160, 160)
+
+
+def _centre_x(y):
+    return 80 + 25 * np.sin(y / 40)
+
+
+DOTS = np.array([(_centre_x(y), float(y)) for y in (40, 55, 70, 85, 100)])
+
+
+def tube_frame(dots=DOTS, seed=0, noise=4.0):
+    """A bright curved tube (18 px wide, gray 200 on 30) with dark Gaussian dots (sigma 1.2 px)."""
+    rng = np.random.default_rng(seed)
+    image = np.full(SHAPE, 30, np.float32)
+    ys = np.arange(10, 150)
+    pts = np.column_stack([_centre_x(ys), ys]).astype(np.int32)
+    cv2.polylines(image, [pts], False, 200, 18)
+    yy, xx = np.mgrid[: SHAPE[0], : SHAPE[1]]
+    for x, y in dots:
+        image -= 150 * np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * 1.2**2))
+    image = cv2.GaussianBlur(image, (0, 0), 0.7) + rng.normal(0, noise, SHAPE)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def _matched(found, truth, tol):
+    d = np.hypot(*(found[:, None, :] - truth[None, :, :]).transpose(2, 0, 1))
+    return d.min(axis=0) <= tol, d.min(axis=1) <= tol
+
+
+def test_markers_found_where_placed_with_blobs():
+    result = Chain().run(tube_frame(), spacing_mm=(0.5, 0.5))
+    assert result.seed_source == "auto" and result.mask is not None
+    assert len(result.markers.xy) == len(DOTS)
+    hit, real = _matched(result.markers.xy, DOTS, 0.5)
+    assert hit.all() and real.all()
+    assert result.wire is not None and len(result.wire.spline_xy) == 10 * (len(DOTS) - 1) + 1
+    assert result.walls is not None and result.min_distance_mm is not None
+    assert 0 < result.min_distance_mm < 18 * 0.5
+    assert result.tip_angle is not None and result.risk_rgb.shape == (len(result.wire.spline_xy) - 1, 3)
+    assert set(result.reasons) == {"second_pass", "templates"}
+
+
+def test_markers_found_with_a_template(tmp_path):
+    frame = tube_frame()
+    path = tmp_path / "t0.png"
+    save_template(path, cut_template(frame, DOTS[2], 7))
+    params = Params.defaults().replace({
+        "templates.templates": [{"path": str(path), "center": list(DOTS[2]), "size": 7}],
+        "templates.threshold": 0.6, "blobs.enabled": False,
+    })
+    result = Chain(params).run(tube_frame(seed=1), spacing_mm=(0.5, 0.5))
+    assert len(result.blob_candidates) == 0 and len(result.template_candidates) >= len(DOTS)
+    assert set(result.template_candidates.source) == {0}
+    hit, real = _matched(result.markers.xy, DOTS, 0.5)
+    assert hit.all() and real.all()
+
+
+def test_explicit_seed_wins_over_preset_seed_and_auto():
+    frame = tube_frame()
+    chain = Chain(Params.defaults().replace({"mask.seed": [5, 5]}))
+    preset = chain.run(frame)
+    assert preset.seed_source == "preset" and preset.mask is None
+    assert "seed (5, 5)" in preset.reasons["mask"] and "frame" in preset.reasons["mask"]
+    assert "mask" in preset.reasons["walls"] and "mask" in preset.reasons["tip"]
+    explicit = chain.run(frame, seed_xy=(float(_centre_x(120)), 120.0))
+    assert explicit.seed_source == "argument" and explicit.mask is not None
+    assert explicit.mask[120, int(round(_centre_x(120)))]
+
+
+def test_switched_off_stages_pass_their_input_through():
+    frame = tube_frame()
+    off = {f"{s}.enabled": False for s in ("slicing", "filter", "edges", "morphology", "mask")}
+    result = Chain(Params.defaults().replace(off)).run(frame)
+    for name in ("sliced", "filtered", "edges", "morphology", "masked", "second_pass"):
+        assert np.array_equal(result.images[name], frame), name
+    assert result.mask is None and result.images["mask"] is None
+    for stage in ("slicing", "filter", "edges", "morphology", "mask", "second_pass"):
+        assert result.reasons[stage] == "switched off"
+    on = Chain(Params.defaults().replace({"slicing.offset": 40})).run(frame)
+    assert not np.array_equal(on.images["sliced"], frame)
+    assert np.array_equal(on.images["masked"][on.mask], on.images["sliced"][on.mask])
+    grouping_off = Chain(Params.defaults().replace({"grouping.enabled": False})).run(frame)
+    assert len(grouping_off.markers.xy) == len(grouping_off.candidates)
+
+
+def test_only_downstream_stages_rerun_when_a_downstream_parameter_changes():
+    frame = tube_frame()
+    chain = Chain()
+    first = chain.run(frame)
+    assert all(chain.calls[s] == 1 for s in STAGE_NAMES)
+    second = chain.run(frame, params=chain.params.replace({"risk.safe_mm": 6.0}))
+    assert second.cached == frozenset(STAGE_NAMES) - {"risk"}
+    assert chain.calls["risk"] == 2 and chain.calls["walls"] == 1 and chain.calls["slicing"] == 1
+    for name in ("sliced", "filtered", "edges", "morphology", "masked"):
+        assert second.images[name] is first.images[name]
+    assert second.mask is first.mask and second.timings_ms["slicing"] == 0.0
+    third = chain.run(frame, params=chain.params.replace({"edges.low_threshold": 20.0}))
+    assert {"slicing", "filter"} <= third.cached and "edges" not in third.cached and "mask" not in third.cached
+    assert chain.calls["edges"] == 2 and chain.calls["mask"] == 2
+    chain.run(tube_frame(seed=5))
+    assert chain.calls["slicing"] == 2
+    uncached = Chain(cache=False)
+    uncached.run(frame)
+    uncached.run(frame)
+    assert uncached.calls["slicing"] == 2
+
+
+def test_a_new_seed_reruns_the_mask_and_after_only():
+    frame = tube_frame()
+    chain = Chain()
+    chain.run(frame, seed_xy=(float(_centre_x(60)), 60.0))
+    again = chain.run(frame, seed_xy=(float(_centre_x(120)), 120.0))
+    assert {"slicing", "filter", "edges", "morphology"} <= again.cached and "mask" not in again.cached
+
+
+@pytest.mark.parametrize("value", [0, 255, 128])
+def test_never_raises_on_flat_frames_and_says_why(value):
+    result = Chain().run(np.full(SHAPE, value, np.uint8))
+    assert result.mask is None and "mask" in result.reasons
+    assert len(result.markers.xy) == 0 and result.wire is None
+    for stage in ("wire", "walls", "tip", "risk"):
+        assert stage in result.reasons
+    for name in IMAGE_NAMES:
+        image = result.images[name]
+        assert image is None or image.dtype == np.uint8
+    entry = result.to_frame_entry()
+    assert entry["points"] == [] and entry["tip"] is None and entry["tip_angle_deg"] is None
+    json.dumps(entry)
+
+
+def test_random_noise_and_tiny_frames_do_not_raise():
+    rng = np.random.default_rng(3)
+    for shape in ((160, 160), (7, 9), (1, 1)):
+        Chain().run((rng.random(shape) * 255).astype(np.uint8))
+
+
+def test_refuses_non_uint8_frames():
+    with pytest.raises(TypeError, match="2-D uint8"):
+        Chain().run(np.zeros(SHAPE, np.float32))
+
+
+def test_frame_entry_and_result_fields():
+    result = Chain().run(tube_frame(), spacing_mm=(0.5, 0.5), frame_index=7)
+    entry = result.to_frame_entry()
+    assert result.frame_index == 7 and result.params == Params.defaults()
+    assert set(entry) == {"points", "confidence", "tip", "spline", "wall_distance_mm", "tip_angle_deg", "seconds"}
+    assert entry["points"][0] == entry["tip"] and len(entry["points"]) == len(DOTS)
+    assert len(entry["spline"]) == len(entry["wall_distance_mm"]) == 41
+    assert entry["seconds"] > 0 and len(entry["confidence"]) == len(DOTS)
+    assert set(result.timings_ms) == set(STAGE_NAMES)
+    assert result.histogram.shape == (256,)
+    assert list(result.images) == list(IMAGE_NAMES)
+    assert not result.images.is_made("overlay")
+    overlay = result.images["overlay"]
+    assert overlay.shape == SHAPE + (3,) and result.images.is_made("overlay")
+    json.dumps(entry)

@@ -1,0 +1,466 @@
+"""The processing chain: the enabled stages, in order, on one frame, with a cache.
+
+:class:`Chain` runs the stages of :data:`~utmr.pipeline.schema.SCHEMA` on a 2-D uint8 frame
+(``scan.display(i)``, the series window) and returns a :class:`~utmr.pipeline.result.FrameResult`.
+
+Data flow::
+
+    input -> slicing -> filter -> edges -> morphology -> mask (flood fill from the seed)
+    mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass
+    second_pass -> templates (in the mask's bounding box), blobs (in the mask)
+    -> grouping -> wire -> walls -> tip -> risk
+
+A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
+through unmasked, and gives no mask). A stage that cannot run (no seed, too few markers, no
+mask) records why in ``FrameResult.reasons`` and the stages after it that need its result say
+so too; the chain does not raise on a frame it can read.
+
+Caching: each stage's output is kept under a key made of its own parameters and the keys of the
+stage outputs it reads (the input frame's key is a checksum of its pixels), so when only a
+downstream parameter changes, the upstream outputs are reused as they are (the same array
+objects). Only the last output of each stage is kept. A :class:`Chain` is not thread-safe: use
+one per thread.
+
+:func:`detect_scan` runs a chain over every frame of a scan and gives a detections
+:class:`~utmr.points.PointsFile` (used by ``utmr detect`` and the workbench).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from utmr.errors import UtmrError
+from utmr.pipeline import grouping, markers, risk, tip_angle, walls, wire
+from utmr.pipeline.edges import canny_edges
+from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum
+from utmr.pipeline.morphology import apply_morphology
+from utmr.pipeline.params import Params
+from utmr.pipeline.result import FrameResult, LazyImages, draw_candidates, draw_markers, spectrum_image
+from utmr.pipeline.schema import STAGE_NAMES
+from utmr.pipeline.slicing import gray_slice
+from utmr.pipeline.vessel_mask import apply_mask, auto_seed, flood_fill_mask
+
+OFF = "switched off"
+UNKNOWN_RGB = (160, 160, 160)
+"""Colour of the wire in the overlay where its wall distance is unknown (no mask, risk off)."""
+
+
+class Cancelled(UtmrError):
+    """:func:`detect_scan` was cancelled through its ``cancel`` callback."""
+
+
+@dataclass(frozen=True)
+class _Out:
+    """One stage's output: ``value`` (stage-specific) and ``reason`` if it did not run."""
+
+    value: Any
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class _MaskOut:
+    masked: np.ndarray
+    mask: np.ndarray | None
+    seed_xy: tuple[float, float] | None
+    seed_source: str | None
+    bbox: tuple[int, int, int, int] | None
+
+
+@dataclass(frozen=True)
+class _WallsOut:
+    walls: walls.WallDistance
+    min_index: int | None
+
+
+def _needs(stage: str, what: str, upstream: _Out) -> str:
+    return f"needs {what}; {stage}: {upstream.reason}" if upstream.reason else f"needs {what}"
+
+
+class Chain:
+    """The processing chain for one set of :class:`Params` (changeable with :meth:`run`'s
+    ``params``), with a per-stage cache (``cache=False`` recomputes every stage each run)."""
+
+    def __init__(self, params: Params | None = None, *, cache: bool = True):
+        self.params = Params.defaults() if params is None else params
+        self.cache = cache
+        self.calls: collections.Counter[str] = collections.Counter()
+        self._outputs: dict[str, tuple[Any, _Out]] = {}
+        self._templates: dict[tuple, np.ndarray | str] = {}
+
+    def clear_cache(self) -> None:
+        """Forget every kept stage output (and the loaded template images)."""
+        self._outputs.clear()
+        self._templates.clear()
+
+    def run(self, image: np.ndarray, *, spacing_mm: tuple[float, float] = (1.0, 1.0), seed_xy=None,
+            frame_index: int | None = None, params: Params | None = None) -> FrameResult:
+        """Run the chain on a 2-D uint8 ``image`` with pixel spacing ``spacing_mm`` (row, col)
+        in mm. ``seed_xy`` ([x, y] px) overrides the preset's seed; ``params``, when given,
+        replaces the chain's parameters from now on."""
+        t_start = time.perf_counter()
+        if params is not None:
+            self.params = params
+        p = self.params
+        image = np.asarray(image)
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise TypeError(f"the chain needs a 2-D uint8 frame, got {image.dtype} {image.shape}")
+        image = np.ascontiguousarray(image)
+        spacing = (float(spacing_mm[0]), float(spacing_mm[1]))
+        seed_arg = None if seed_xy is None else (float(seed_xy[0]), float(seed_xy[1]))
+        input_key = (zlib.crc32(image), image.shape) if self.cache else None
+
+        outs: dict[str, _Out] = {}
+        keys: dict[str, Any] = {}
+        timings: dict[str, float] = {}
+        cached: set[str] = set()
+
+        def step(name: str, inputs: tuple[str, ...], extra: Any, fn: Callable[[], _Out]) -> _Out:
+            key = None
+            if self.cache:
+                key = hash((name, p.stage_key(name), tuple(keys[i] for i in inputs), extra))
+                keys[name] = key
+                kept = self._outputs.get(name)
+                if kept is not None and kept[0] == key:
+                    outs[name] = kept[1]
+                    timings[name] = 0.0
+                    cached.add(name)
+                    return kept[1]
+            t0 = time.perf_counter()
+            out = fn()
+            timings[name] = (time.perf_counter() - t0) * 1000.0
+            self.calls[name] += 1
+            outs[name] = out
+            if self.cache:
+                self._outputs[name] = (key, out)
+            return out
+
+        keys["input"] = hash(input_key)
+        outs["input"] = _Out(image)
+
+        step("slicing", ("input",), None, lambda: self._slicing(p, image))
+        step("filter", ("slicing",), None, lambda: self._filter(p, outs["slicing"].value))
+        step("edges", ("filter",), None, lambda: self._edges(p, outs["filter"].value[0]))
+        step("morphology", ("edges",), None, lambda: self._morphology(p, outs["edges"].value))
+        step("mask", ("input", "slicing", "filter", "morphology"), (seed_arg, p.enabled("edges")),
+             lambda: self._mask(p, outs, seed_arg))
+        step("second_pass", ("mask",), None, lambda: self._second_pass(p, outs["mask"].value))
+        template_state = self._template_state(p) if p.enabled("templates") else None
+        step("templates", ("second_pass", "mask"), template_state,
+             lambda: self._match(p, outs["second_pass"].value, outs["mask"].value))
+        step("blobs", ("second_pass", "mask"), None,
+             lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
+        step("grouping", ("templates", "blobs"), spacing, lambda: self._grouping(p, outs, spacing))
+        step("wire", ("grouping", "mask"), None, lambda: self._wire(p, outs))
+        step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
+        step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
+        step("risk", ("walls",), None, lambda: self._risk(p, outs))
+
+        result = self._result(p, image, spacing, frame_index, outs, timings, cached)
+        object.__setattr__(result, "total_ms", (time.perf_counter() - t_start) * 1000.0)
+        return result
+
+    # -- stages 1-6 ---------------------------------------------------------------------------
+
+    @staticmethod
+    def _slicing(p: Params, image: np.ndarray) -> _Out:
+        if not p.enabled("slicing"):
+            return _Out(image, OFF)
+        s = p["slicing"]
+        return _Out(gray_slice(image, offset=s["offset"], boost_range=s["boost_range"],
+                               boost=s["boost"], equalize=s["equalize"]))
+
+    @staticmethod
+    def _filter(p: Params, image: np.ndarray) -> _Out:
+        if not p.enabled("filter"):
+            return _Out((image, None), OFF)
+        s = p["filter"]
+        out = fft_gaussian_lowpass(image, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
+        response = filter_spectrum(image.shape, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
+        return _Out((out, response))
+
+    @staticmethod
+    def _edges(p: Params, image: np.ndarray) -> _Out:
+        if not p.enabled("edges"):
+            return _Out(image, OFF)
+        s = p["edges"]
+        return _Out(canny_edges(image, low_threshold=s["low_threshold"], high_threshold=s["high_threshold"],
+                                aperture=s["aperture"], l2_gradient=s["l2_gradient"]))
+
+    @staticmethod
+    def _morphology(p: Params, image: np.ndarray) -> _Out:
+        if not p.enabled("morphology"):
+            return _Out(image, OFF)
+        return _Out(apply_morphology(image, p["morphology"]["ops"]))
+
+    @staticmethod
+    def _mask(p: Params, outs: dict[str, _Out], seed_arg) -> _Out:
+        s = p["mask"]
+        target = {"input": outs["input"].value, "sliced": outs["slicing"].value,
+                  "filtered": outs["filter"].value[0]}[s["apply_to"]]
+        if not p.enabled("mask"):
+            return _Out(_MaskOut(target, None, None, None, None), OFF)
+        contour = outs["morphology"].value
+        edge_map = p.enabled("edges")
+        seed, source = seed_arg, "argument"
+        if seed is None and s["seed"] is not None:
+            seed, source = s["seed"], "preset"
+        try:
+            if seed is None:
+                seed, source = auto_seed(outs["filter"].value[0], contour if edge_map else None,
+                                         threshold=s["auto_threshold"]), "auto"
+            mask = flood_fill_mask(contour, seed, edge_map=edge_map, tolerance=s["tolerance"],
+                                   connectivity=s["connectivity"], holes=s["fill_holes"],
+                                   min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"])
+        except ValueError as error:
+            return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
+        masked = apply_mask(target, mask, outside=s["outside"])
+        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask)))
+
+    @staticmethod
+    def _second_pass(p: Params, m: _MaskOut) -> _Out:
+        if not p.enabled("second_pass"):
+            return _Out(m.masked, OFF)
+        s = p["second_pass"]
+        out = gray_slice(m.masked, offset=s["offset"], boost_range=s["boost_range"], boost=s["boost"],
+                         equalize=s["equalize"], mask=None if m.mask is None else m.mask.view(np.uint8))
+        if s["filter"]:
+            out = fft_gaussian_lowpass(out, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
+        return _Out(out)
+
+    # -- stages 7-12 (functions of the detection modules) ------------------------------------
+
+    def _template_state(self, p: Params) -> tuple:
+        """Identity of the template images on disk (path, size, modification time)."""
+        state = []
+        for ref in p["templates"]["templates"]:
+            try:
+                st = os.stat(ref.path)
+                state.append((ref.path, st.st_size, st.st_mtime_ns))
+            except OSError:
+                state.append((ref.path, None, None))
+        return tuple(state)
+
+    def _template_images(self, p: Params) -> tuple[list[np.ndarray], list[str]]:
+        images, problems = [], []
+        for index, (ref, state) in enumerate(zip(p["templates"]["templates"], self._template_state(p))):
+            if state not in self._templates:
+                try:
+                    self._templates[state] = markers.load_template(ref.path)
+                except UtmrError as error:
+                    self._templates[state] = str(error)
+            loaded = self._templates[state]
+            if isinstance(loaded, str):
+                problems.append(f"template {index}: {loaded}")
+            else:
+                images.append(loaded)
+        return images, problems
+
+    @staticmethod
+    def _keep_inside(c: markers.Candidates, mask: np.ndarray | None) -> markers.Candidates:
+        if mask is None or len(c) == 0:
+            return c
+        rows, cols = mask.shape
+        ix = np.clip(np.floor(c.xy[:, 0] + 0.5).astype(np.intp), 0, cols - 1)
+        iy = np.clip(np.floor(c.xy[:, 1] + 0.5).astype(np.intp), 0, rows - 1)
+        keep = mask[iy, ix]
+        return markers.Candidates(c.xy[keep], c.score[keep], c.source[keep], c.size_px[keep])
+
+    def _match(self, p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
+        if not p.enabled("templates"):
+            return _Out(markers.Candidates.empty(), OFF)
+        if not p["templates"]["templates"]:
+            return _Out(markers.Candidates.empty(), "no templates in the parameters")
+        images, problems = self._template_images(p)
+        if not images:
+            return _Out(markers.Candidates.empty(), "; ".join(problems))
+        roi = None
+        if m.bbox is not None:
+            margin = p["templates"]["roi_margin_px"]
+            x0, y0, x1, y1 = m.bbox
+            roi = (max(0, x0 - margin), max(0, y0 - margin), x1 + margin, y1 + margin)
+        try:
+            found = markers.match_templates(image, images, threshold=p["templates"]["threshold"], roi=roi)
+        except ValueError as error:
+            return _Out(markers.Candidates.empty(), str(error))
+        return _Out(self._keep_inside(found, m.mask), "; ".join(problems) or None)
+
+    @staticmethod
+    def _blobs(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
+        if not p.enabled("blobs"):
+            return _Out(markers.Candidates.empty(), OFF)
+        s = p["blobs"]
+        lo, hi = s["threshold_range"]
+        try:
+            found = markers.detect_blobs(
+                image, min_threshold=lo, max_threshold=hi, threshold_step=s["threshold_step"],
+                min_area=s["area_range"][0], max_area=s["area_range"][1],
+                min_circularity=s["min_circularity"], min_convexity=s["min_convexity"],
+                min_inertia=s["min_inertia"], roi=m.bbox, mask=m.mask)
+        except ValueError as error:
+            return _Out(markers.Candidates.empty(), str(error))
+        return _Out(found)
+
+    @staticmethod
+    def _grouping(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
+        cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value)
+        if not p.enabled("grouping"):
+            return _Out(grouping.Markers(cands.xy, cands.score, np.ones(len(cands), int), cands.size_px), OFF)
+        s = p["grouping"]
+        distance_px = grouping.distance_mm_to_px(s["distance"], spacing) if s["unit"] == "mm" else s["distance"]
+        found = grouping.group_candidates(cands, distance_px=distance_px)
+        return _Out(found, None if len(found.xy) else "no marker candidates")
+
+    @staticmethod
+    def _wire(p: Params, outs: dict[str, _Out]) -> _Out:
+        if not p.enabled("wire"):
+            return _Out(None, OFF)
+        s = p["wire"]
+        found = outs["grouping"].value
+        try:
+            return _Out(wire.fit_wire(found.xy, mask=outs["mask"].value.mask, marker_score=found.score,
+                                      marker_size=found.size_px, samples_per_gap=s["samples_per_gap"],
+                                      degree=s["degree"]))
+        except ValueError as error:
+            return _Out(None, str(error))
+
+    @staticmethod
+    def _walls(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
+        if not p.enabled("walls"):
+            return _Out(None, OFF)
+        mask, fitted = outs["mask"].value.mask, outs["wire"].value
+        if mask is None:
+            return _Out(None, _needs("mask", "the vessel mask", outs["mask"]))
+        if fitted is None:
+            return _Out(None, _needs("wire", "the wire", outs["wire"]))
+        s = p["walls"]
+        if s["method"] == "exact":
+            found = walls.exact_wall_distance(mask, fitted.spline_xy, spacing_mm=spacing)
+        else:
+            found = walls.sparse_ray_distance(mask, fitted.spline_xy, spacing_mm=spacing, n_angles=s["n_angles"],
+                                              max_radius_px=s["max_radius_px"], step_px=s["step_px"])
+        d = found.distance_mm
+        finite = np.isfinite(d)
+        index = int(np.flatnonzero(finite)[np.argmin(d[finite])]) if finite.any() else None
+        return _Out(_WallsOut(found, index), None if index is not None else "no wall within reach of the wire")
+
+    @staticmethod
+    def _tip(p: Params, outs: dict[str, _Out]) -> _Out:
+        if not p.enabled("tip"):
+            return _Out(None, OFF)
+        mask, fitted = outs["mask"].value.mask, outs["wire"].value
+        if mask is None:
+            return _Out(None, _needs("mask", "the vessel mask", outs["mask"]))
+        if fitted is None:
+            return _Out(None, _needs("wire", "the wire", outs["wire"]))
+        s = p["tip"]
+        try:
+            return _Out(tip_angle.tip_angle(mask, fitted.spline_xy, fitted.tip_xy,
+                                            box_width_px=s["box_width_px"], box_height_px=s["box_height_px"]))
+        except ValueError as error:
+            return _Out(None, str(error))
+
+    @staticmethod
+    def _risk(p: Params, outs: dict[str, _Out]) -> _Out:
+        if not p.enabled("risk"):
+            return _Out(None, OFF)
+        found = outs["walls"].value
+        if found is None:
+            return _Out(None, _needs("walls", "wall distances", outs["walls"]))
+        s = p["risk"]
+        try:
+            return _Out(risk.risk_colors(found.walls.distance_mm, safe_mm=s["safe_mm"], medium_mm=s["medium_mm"],
+                                         danger_mm=s["danger_mm"]))
+        except ValueError as error:
+            return _Out(None, str(error))
+
+    # -- result -------------------------------------------------------------------------------
+
+    @staticmethod
+    def _result(p: Params, image: np.ndarray, spacing, frame_index, outs: dict[str, _Out],
+                timings: dict[str, float], cached: set[str]) -> FrameResult:
+        m: _MaskOut = outs["mask"].value
+        filtered, response = outs["filter"].value
+        fitted: wire.Wire | None = outs["wire"].value
+        wall_out: _WallsOut | None = outs["walls"].value
+        found = outs["grouping"].value
+        angle = outs["tip"].value
+        colors = outs["risk"].value
+        template_c, blob_c = outs["templates"].value, outs["blobs"].value
+
+        def overlay() -> np.ndarray:
+            if fitted is None:
+                return risk.draw_overlay(image, spline_xy=np.zeros((0, 2)), segment_rgb=np.zeros((0, 3)),
+                                         markers_xy=found.xy)
+            segment = colors if colors is not None else np.tile(
+                np.array(UNKNOWN_RGB, np.uint8), (max(len(fitted.spline_xy) - 1, 0), 1))
+            min_point = min_wall = min_label = None
+            if wall_out is not None and wall_out.min_index is not None:
+                min_point = fitted.spline_xy[wall_out.min_index]
+                min_wall = wall_out.walls.wall_xy[wall_out.min_index]
+                min_label = f"{wall_out.walls.distance_mm[wall_out.min_index]:.1f} mm"
+            return risk.draw_overlay(
+                image, spline_xy=fitted.spline_xy, segment_rgb=segment, markers_xy=fitted.markers_xy,
+                tip_xy=fitted.tip_xy, tip_box=None if angle is None else angle.box, min_point=min_point,
+                min_wall_xy=min_wall, min_label=min_label,
+                angle_label=None if angle is None else f"{angle.angle_deg:.0f} deg")
+
+        images = LazyImages({
+            "input": lambda: image,
+            "sliced": lambda: outs["slicing"].value,
+            "spectrum": lambda: spectrum_image(filtered),
+            "filtered": lambda: filtered,
+            "edges": lambda: outs["edges"].value,
+            "morphology": lambda: outs["morphology"].value,
+            "mask": lambda: None if m.mask is None else m.mask.view(np.uint8) * np.uint8(255),
+            "masked": lambda: m.masked,
+            "second_pass": lambda: outs["second_pass"].value,
+            "candidates": lambda: draw_candidates(image, markers.Candidates.concat(template_c, blob_c)),
+            "markers": lambda: draw_markers(image, found.xy, None if fitted is None else fitted.tip_xy),
+            "overlay": overlay,
+        })
+        reasons = {name: outs[name].reason for name in STAGE_NAMES if outs[name].reason}
+        return FrameResult(
+            frame_index=frame_index, params=p, spacing_mm=spacing, images=images,
+            seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.mask, bbox=m.bbox,
+            template_candidates=template_c, blob_candidates=blob_c, markers=found, wire=fitted,
+            walls=None if wall_out is None else wall_out.walls,
+            min_index=None if wall_out is None else wall_out.min_index,
+            tip_angle=angle, risk_rgb=colors, filter_response=response,
+            timings_ms=timings, reasons=reasons, cached=frozenset(cached),
+        )
+
+
+def detect_scan(scan, params: Params, *, seed_xy=None, progress: Callable[[int, int], None] | None = None,
+                cancel: Callable[[], bool] | None = None):
+    """Run the chain over every frame of ``scan`` (a :class:`utmr.scan.Scan`; frames as
+    ``scan.display(i)`` with the series window) and return a detections
+    :class:`~utmr.points.PointsFile`. Per frame: the markers as ``points`` and
+    :meth:`FrameResult.to_frame_entry`'s other keys. ``progress(done, total)`` is called after
+    each frame; ``cancel()`` returning true stops with :class:`Cancelled`."""
+    from utmr.points import FramePoints, PointsFile
+
+    chain = Chain(params, cache=False)
+    total = scan.n_frames
+    frames = []
+    for index in range(total):
+        if cancel is not None and cancel():
+            raise Cancelled(f"cancelled after {index} of {total} frames")
+        result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, seed_xy=seed_xy,
+                           frame_index=index)
+        entry = result.to_frame_entry()
+        points = entry.pop("points")
+        frames.append(FramePoints(frame=index, source=scan.sources[index], points=np.asarray(points).reshape(-1, 2),
+                                  extra=entry))
+        if progress is not None:
+            progress(index + 1, total)
+    extra = {"generator": "utmr detect", "params": params.to_document()}
+    return PointsFile(kind="detections", scan=scan.name, image_size=tuple(scan.image_size),
+                      pixel_spacing_mm=tuple(scan.pixel_spacing_mm), frames=frames, extra=extra)

@@ -1,0 +1,229 @@
+"""What one run of the chain on one frame gives: :class:`FrameResult`.
+
+It holds every intermediate image (for the workbench's stage viewer), the marker candidates,
+the markers, the wire (tip and spline), the wall distances, the tip angle, the risk colours, the
+time each stage took and, for each stage that did not run, why. Display images that are only
+drawn for people (the spectrum, the RGB pictures) are made on first access, so a run whose
+images nobody looks at (``utmr detect``) does not pay for them.
+
+Coordinates are ``[x, y]`` px of the native matrix (x = column, y = row, centre of the top-left
+pixel at (0, 0)); distances in mm use the frame's pixel spacing ``(row, col)``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from utmr.pipeline.fft_filter import log_magnitude_spectrum
+from utmr.pipeline.grouping import Markers
+from utmr.pipeline.markers import BLOB_SOURCE, Candidates
+from utmr.pipeline.params import Params
+from utmr.pipeline.slicing import log_histogram
+from utmr.pipeline.tip_angle import TipAngle
+from utmr.pipeline.walls import WallDistance
+from utmr.pipeline.wire import Wire
+
+IMAGE_NAMES = (
+    "input", "sliced", "spectrum", "filtered", "edges", "morphology", "mask", "masked",
+    "second_pass", "candidates", "markers", "overlay",
+)
+"""Names of :attr:`FrameResult.images`, in chain order."""
+
+TEMPLATE_COLORS = ((0, 200, 255), (255, 170, 0), (220, 80, 255), (60, 255, 140))
+BLOB_COLOR = (255, 70, 70)
+MARKER_COLOR = (255, 230, 0)
+TIP_COLOR = (255, 40, 40)
+_SHIFT = 4
+_ONE = 1 << _SHIFT
+
+
+class LazyImages(Mapping):
+    """An ordered, read-only mapping ``name -> image`` whose entries are made on first access.
+
+    A value is a 2-D uint8 array (gray), a 3-D uint8 RGB array, or ``None`` when the stage gave
+    no image (see :attr:`FrameResult.reasons`).
+    """
+
+    def __init__(self, makers: Mapping[str, Callable[[], np.ndarray | None]]):
+        self._makers = dict(makers)
+        self._made: dict[str, np.ndarray | None] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray | None:
+        if name not in self._made:
+            self._made[name] = self._makers[name]()
+        return self._made[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._makers)
+
+    def __len__(self) -> int:
+        return len(self._makers)
+
+    def is_made(self, name: str) -> bool:
+        """Whether ``name`` has been made already (for tests and profiling)."""
+        return name in self._made
+
+
+def _pt(xy) -> tuple[int, int]:
+    return int(round(float(xy[0]) * _ONE)), int(round(float(xy[1]) * _ONE))
+
+
+def draw_candidates(image_u8: np.ndarray, candidates: Candidates) -> np.ndarray:
+    """RGB picture of ``image_u8`` with one circle per candidate, coloured by its source
+    (template 0..3: :data:`TEMPLATE_COLORS`; blob: :data:`BLOB_COLOR`), radius half its size."""
+    rgb = cv2.cvtColor(image_u8, cv2.COLOR_GRAY2RGB)
+    for xy, source, size in zip(candidates.xy, candidates.source, candidates.size_px):
+        color = BLOB_COLOR if source == BLOB_SOURCE else TEMPLATE_COLORS[int(source) % len(TEMPLATE_COLORS)]
+        radius = int(round(max(0.5 * float(size), 1.5) * _ONE))
+        cv2.circle(rgb, _pt(xy), radius, color, 1, cv2.LINE_AA, _SHIFT)
+    return rgb
+
+
+def draw_markers(image_u8: np.ndarray, markers_xy: np.ndarray, tip_xy=None) -> np.ndarray:
+    """RGB picture of ``image_u8`` with a cross on each marker and a circle on the tip."""
+    rgb = cv2.cvtColor(image_u8, cv2.COLOR_GRAY2RGB)
+    arm = 3 * _ONE
+    for xy in markers_xy:
+        x, y = _pt(xy)
+        cv2.line(rgb, (x - arm, y), (x + arm, y), MARKER_COLOR, 1, cv2.LINE_AA, _SHIFT)
+        cv2.line(rgb, (x, y - arm), (x, y + arm), MARKER_COLOR, 1, cv2.LINE_AA, _SHIFT)
+    if tip_xy is not None:
+        cv2.circle(rgb, _pt(tip_xy), 4 * _ONE, TIP_COLOR, 1, cv2.LINE_AA, _SHIFT)
+    return rgb
+
+
+def spectrum_image(image: np.ndarray) -> np.ndarray:
+    """uint8 picture of ``log(1 + |FFT(image)|)``, zero frequency at the centre, scaled so the
+    largest value is 255."""
+    spectrum = log_magnitude_spectrum(image)
+    peak = float(spectrum.max())
+    if peak <= 0:
+        return np.zeros(spectrum.shape, np.uint8)
+    return np.clip(np.rint(spectrum * (255.0 / peak)), 0, 255).astype(np.uint8)
+
+
+def _finite_list(values) -> list:
+    return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, np.float64).ravel()]
+
+
+def _xy_list(xy) -> list:
+    return [[float(x), float(y)] for x, y in np.asarray(xy, np.float64).reshape(-1, 2)]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """Everything one run of the chain gave for one frame.
+
+    Images (:attr:`images`, names :data:`IMAGE_NAMES`): ``input`` .. ``second_pass`` are the
+    stages' uint8 outputs (a switched-off stage shows its input; ``mask`` is 0/255 and ``None``
+    with no mask; ``spectrum`` is the log magnitude of the filtered image's spectrum);
+    ``candidates``, ``markers`` and ``overlay`` are RGB pictures.
+
+    ``seed_xy`` is the flood-fill seed used and ``seed_source`` where it came from
+    (``"argument"``, ``"preset"`` or ``"auto"``); ``mask`` the vessel mask (bool) or ``None``;
+    ``bbox`` the mask's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
+    candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
+    ``template_candidates`` and ``blob_candidates`` are both kept; ``candidates`` is the two
+    together. ``walls`` holds the wall distance of each spline sample (px and mm) and
+    the wall point hit; ``min_index`` is the spline sample nearest the wall. ``risk_rgb`` is one
+    RGB colour per spline segment (between consecutive samples). ``timings_ms`` gives each stage's time in this run (0 for a
+    stage reused from the cache, listed in ``cached``), ``reasons`` why a stage did not run.
+    """
+
+    frame_index: int | None
+    params: Params
+    spacing_mm: tuple[float, float]
+    images: LazyImages
+    seed_xy: tuple[float, float] | None
+    seed_source: str | None
+    mask: np.ndarray | None
+    bbox: tuple[int, int, int, int] | None
+    template_candidates: Candidates
+    blob_candidates: Candidates
+    markers: Markers
+    wire: Wire | None
+    walls: WallDistance | None
+    min_index: int | None
+    tip_angle: TipAngle | None
+    risk_rgb: np.ndarray | None
+    filter_response: np.ndarray | None
+    timings_ms: dict[str, float]
+    reasons: dict[str, str]
+    cached: frozenset[str] = field(default_factory=frozenset)
+    total_ms: float = 0.0
+
+    @functools.cached_property
+    def candidates(self) -> Candidates:
+        """Template and blob candidates together (templates first)."""
+        return Candidates.concat(self.template_candidates, self.blob_candidates)
+
+    @functools.cached_property
+    def histogram(self) -> np.ndarray:
+        """``log(1 + count)`` of the input's 256 gray levels, for display."""
+        return log_histogram(self.images["input"])
+
+    @property
+    def tip_xy(self) -> np.ndarray | None:
+        return None if self.wire is None else self.wire.tip_xy
+
+    @property
+    def spline_xy(self) -> np.ndarray | None:
+        return None if self.wire is None else self.wire.spline_xy
+
+    @property
+    def wall_distance_mm(self) -> np.ndarray | None:
+        return None if self.walls is None else self.walls.distance_mm
+
+    @property
+    def min_distance_mm(self) -> float | None:
+        """Smallest wall distance along the wire in mm, or ``None``."""
+        if self.walls is None or self.min_index is None:
+            return None
+        return float(self.walls.distance_mm[self.min_index])
+
+    @property
+    def min_point_xy(self) -> np.ndarray | None:
+        """The spline sample nearest the wall, or ``None``."""
+        if self.wire is None or self.min_index is None:
+            return None
+        return self.wire.spline_xy[self.min_index]
+
+    @property
+    def min_wall_xy(self) -> np.ndarray | None:
+        """The wall point nearest the wire, or ``None``."""
+        if self.walls is None or self.min_index is None:
+            return None
+        return self.walls.wall_xy[self.min_index]
+
+    def to_frame_entry(self) -> dict[str, Any]:
+        """The per-frame keys of a detections file: ``points`` (markers, ordered from the tip
+        when a wire was fitted), ``confidence`` (their scores), ``tip``, ``spline``,
+        ``wall_distance_mm`` (per spline sample; ``None`` where no wall was hit),
+        ``tip_angle_deg`` and ``seconds`` (the chain's time). Missing results are ``None``
+        (lists: empty)."""
+        points = self.wire.markers_xy if self.wire is not None else self.markers.xy
+        confidence = self._ordered_scores()
+        angle = None if self.tip_angle is None else float(self.tip_angle.angle_deg)
+        return {
+            "points": _xy_list(points),
+            "confidence": _finite_list(confidence),
+            "tip": None if self.wire is None else [float(v) for v in self.wire.tip_xy],
+            "spline": [] if self.wire is None else _xy_list(self.wire.spline_xy),
+            "wall_distance_mm": [] if self.walls is None else _finite_list(self.walls.distance_mm),
+            "tip_angle_deg": angle if angle is None or math.isfinite(angle) else None,
+            "seconds": self.total_ms / 1000.0,
+        }
+
+    def _ordered_scores(self) -> np.ndarray:
+        """Marker scores in the order of ``to_frame_entry()["points"]``."""
+        if self.wire is None or len(self.markers.xy) == 0:
+            return self.markers.score
+        d = np.hypot(*(self.wire.markers_xy[:, None, :] - self.markers.xy[None, :, :]).transpose(2, 0, 1))
+        return self.markers.score[np.argmin(d, axis=1)]
