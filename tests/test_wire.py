@@ -1,0 +1,117 @@
+"""Known-answer tests for stage 9 (utmr.pipeline.wire): ordering, tip choice, spline."""
+
+import numpy as np
+import pytest
+
+from utmr.pipeline.wire import fit_wire
+
+
+def s_curve(m=12):
+    t = np.linspace(0.0, 1.0, m)
+    return np.column_stack([150 + 45 * np.sin(2 * np.pi * t), 30 + 250 * t])
+
+
+def u_curve(m=15):
+    """Down the left arm, round the bend, up the right arm (arms 80 px apart)."""
+    arm = np.linspace(0, 100, 5)
+    left = np.column_stack([np.full(5, 100.0), 50 + arm])
+    theta = np.linspace(np.pi, 0, 7)[1:-1]
+    bend = np.column_stack([140 + 40 * np.cos(theta), 150 + 40 * np.sin(theta)])
+    right = np.column_stack([np.full(5, 180.0), 150 - arm])
+    pts = np.vstack([left, bend, right])
+    assert len(pts) == m
+    return pts
+
+
+@pytest.mark.parametrize("curve", [s_curve, u_curve])
+def test_shuffled_curve_is_ordered_from_the_big_tip_marker(curve):
+    truth = curve()
+    m = len(truth)
+    size = np.full(m, 3.0)
+    size[-1] = 6.0  # the tip is the last point of the curve
+    for seed in range(4):
+        p = np.random.default_rng(seed).permutation(m)
+        wire = fit_wire(truth[p], marker_size=size[p])
+        assert wire.tip_rule == "size"
+        assert np.array_equal(wire.markers_xy, truth[::-1])
+        assert np.array_equal(truth[p][wire.order], wire.markers_xy)
+        assert np.array_equal(wire.tip_xy, truth[-1])
+
+
+def test_spline_passes_through_markers_with_the_right_sample_count():
+    truth = s_curve()
+    wire = fit_wire(truth, marker_size=np.r_[6.0, np.full(11, 3.0)], samples_per_gap=10)
+    assert wire.spline_xy.shape == (10 * 11 + 1, 2)
+    assert np.abs(wire.spline_xy[::10] - truth).max() < 1e-9
+    assert np.all(np.diff(wire.arc_length_px) > 0)
+    assert wire.arc_length_px[0] == 0.0
+    chord = np.hypot(*np.diff(truth, axis=0).T).sum()
+    assert chord <= wire.arc_length_px[-1] <= 1.1 * chord
+
+
+def test_spline_is_smooth_between_markers():
+    truth = s_curve()
+    wire = fit_wire(truth, samples_per_gap=8)
+    step = np.diff(wire.spline_xy, axis=0)
+    turn = np.abs(np.angle(np.exp(1j * np.diff(np.arctan2(step[:, 1], step[:, 0])))))
+    assert turn.max() < np.radians(15)
+
+
+def test_two_markers_give_a_straight_line():
+    wire = fit_wire([[0.0, 0.0], [10.0, 20.0]], samples_per_gap=4)
+    assert wire.spline_xy.shape == (5, 2)
+    assert np.allclose(wire.spline_xy, np.linspace([0, 0], [10, 20], 5))
+
+
+def test_three_markers_use_a_quadratic():
+    pts = np.array([[0.0, 0.0], [10.0, 10.0], [20.0, 0.0]])
+    wire = fit_wire(pts, marker_score=np.array([1.0, 0.5, 0.2]), samples_per_gap=2)
+    assert wire.spline_xy.shape == (5, 2)
+    assert wire.tip_rule == "score" and np.array_equal(wire.tip_xy, pts[0])
+    mid = wire.spline_xy[1]
+    assert mid[1] > 5.0, "a straight polyline would give y = 5 here"
+
+
+def test_off_path_marker_is_left_out():
+    truth = s_curve()
+    along = truth[6] - truth[4]
+    normal = np.array([along[1], -along[0]]) / np.hypot(*along)
+    stray = truth[5] + 10.0 * normal[None, :]
+    pts = np.vstack([truth, stray])
+    wire = fit_wire(pts, marker_size=np.r_[6.0, np.full(12, 3.0)])
+    assert len(wire.markers_xy) == 12
+    assert 12 not in wire.order
+    assert np.array_equal(wire.markers_xy, truth)
+
+
+def test_tip_rules_in_order():
+    line = np.column_stack([np.full(5, 50.0), np.linspace(10, 90, 5)])
+    mask = np.ones((100, 100), bool)
+    # size beats score
+    w = fit_wire(line, marker_size=[3, 3, 3, 3, 6], marker_score=[1, 0, 0, 0, 0])
+    assert w.tip_rule == "size" and w.tip_xy.tolist() == [50.0, 90.0]
+    # sizes too similar -> score decides
+    w = fit_wire(line, marker_size=[3, 3, 3, 3, 3.3], marker_score=[0.95, 0, 0, 0, 0.5])
+    assert w.tip_rule == "score" and w.tip_xy.tolist() == [50.0, 10.0]
+    # no size or score -> the end farther from the image border (y = 90 is 9 px from it)
+    shifted = line + [0, -5]
+    w = fit_wire(shifted, mask=mask)
+    assert w.tip_rule == "border" and w.tip_xy.tolist() == [50.0, 85.0]
+    # nothing to go on -> the upper end
+    w = fit_wire(line[::-1])
+    assert w.tip_rule == "upper" and w.tip_xy.tolist() == [50.0, 10.0]
+
+
+def test_duplicates_count_once_and_too_few_markers_raise():
+    w = fit_wire([[0.0, 0.0], [0.0, 0.0], [10.0, 0.0]], samples_per_gap=5)
+    assert len(w.markers_xy) == 2 and w.spline_xy.shape == (6, 2)
+    with pytest.raises(ValueError, match="fewer than 2 markers"):
+        fit_wire([[1.0, 2.0]])
+    with pytest.raises(ValueError, match="fewer than 2 markers"):
+        fit_wire([[1.0, 2.0], [1.0, 2.0]])
+    with pytest.raises(ValueError, match="fewer than 2 markers"):
+        fit_wire(np.zeros((0, 2)))
+    with pytest.raises(ValueError, match="degree"):
+        fit_wire([[0.0, 0.0], [1.0, 1.0]], degree=0)
+    with pytest.raises(ValueError, match="samples_per_gap"):
+        fit_wire([[0.0, 0.0], [1.0, 1.0]], samples_per_gap=0)

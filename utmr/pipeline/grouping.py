@@ -1,0 +1,88 @@
+"""Stage 8: candidates closer than a distance are one marker, placed at their weighted centroid.
+
+Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel at (0, 0)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from utmr.pipeline.markers import Candidates
+
+
+@dataclass(frozen=True)
+class Markers:
+    """The markers of one frame, sorted by y then x.
+
+    ``xy`` (m, 2) float64 sub-pixel ``[x, y]`` in px, the score-weighted centroid of the
+    marker's candidates; ``score`` (m,) the highest score among them; ``count`` (m,) int how
+    many candidates were merged; ``size_px`` (m,) their score-weighted mean diameter in px
+    (None when unknown).
+    """
+
+    xy: np.ndarray
+    score: np.ndarray
+    count: np.ndarray
+    size_px: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    @staticmethod
+    def empty() -> Markers:
+        """No markers."""
+        return Markers(xy=np.zeros((0, 2)), score=np.zeros(0), count=np.zeros(0, int), size_px=np.zeros(0))
+
+
+def distance_mm_to_px(distance_mm: float, spacing_mm) -> float:
+    """A distance in mm as px, using the mean of the (row, col) pixel spacing in mm."""
+    row, col = (float(v) for v in spacing_mm)
+    if not (row > 0 and col > 0):
+        raise ValueError(f"pixel spacing must be positive, got {spacing_mm}")
+    return float(distance_mm) / (0.5 * (row + col))
+
+
+def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
+    """Merge candidates into markers by single linkage within ``distance_px`` (px).
+
+    Two candidates whose positions are at most ``distance_px`` apart belong to the same marker,
+    and so does every chain of such neighbours. A marker's position is the centroid of its
+    candidates weighted by score (scores below 1e-6 count as 1e-6, so a marker always has a
+    position); its score the highest candidate score; its size the score-weighted mean size.
+
+    Deterministic: the candidates are first put in a canonical order (by x, y, score, source,
+    size), so any permutation of the same candidates gives bit-identical markers. Output is
+    sorted by y, then x.
+    """
+    if distance_px < 0:
+        raise ValueError(f"grouping distance must be >= 0 px, got {distance_px}")
+    n = len(candidates)
+    if n == 0:
+        return Markers.empty()
+    order = np.lexsort(
+        (candidates.size_px, candidates.source, candidates.score, candidates.xy[:, 1], candidates.xy[:, 0])
+    )
+    xy = candidates.xy[order]
+    score = candidates.score[order]
+    size = candidates.size_px[order]
+    pairs = cKDTree(xy).query_pairs(float(distance_px), output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    m = int(labels.max()) + 1
+    weight = np.maximum(score, 1e-6)
+    wsum = np.bincount(labels, weight, m)
+    cx = np.bincount(labels, weight * xy[:, 0], m) / wsum
+    cy = np.bincount(labels, weight * xy[:, 1], m) / wsum
+    best = np.full(m, -np.inf)
+    np.maximum.at(best, labels, score)
+    count = np.bincount(labels, minlength=m)
+    msize = np.bincount(labels, weight * size, m) / wsum
+    out = np.lexsort((cx, cy))
+    return Markers(
+        xy=np.column_stack([cx, cy])[out], score=best[out], count=count[out], size_px=msize[out]
+    )

@@ -1,0 +1,430 @@
+"""Stage 7: marker candidates from template matching and from blob detection.
+
+Markers are dark signal voids (a few pixels across) in the bright lumen. Two detectors look for
+them and both keep every candidate they find, with a score; stage 8 (:mod:`.grouping`) merges
+candidates that belong to one marker.
+
+Conventions: a point is ``[x, y]`` in pixels of the native matrix (x = column, y = row), the
+centre of the top-left pixel is ``(0.0, 0.0)``. A region of interest ``roi`` is
+``(x0, y0, x1, y1)`` in whole pixels with the end excluded, like a slice:
+pixels ``x0 <= x < x1``, ``y0 <= y < y1``; :func:`mask_bbox` returns one.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from utmr.atomic import atomic_write_bytes, refuse_existing
+from utmr.errors import UtmrError
+
+BLOB_SOURCE = -1
+"""``Candidates.source`` value of a candidate found by :func:`detect_blobs`."""
+
+_NMS_KERNEL = np.ones((3, 3), np.uint8)
+_DIRECT_MAX_AREA = 121
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Marker candidates of one frame.
+
+    ``xy`` (n, 2) float64 sub-pixel positions ``[x, y]`` in px; ``score`` (n,) float64, higher
+    is more marker-like (template: normalised correlation in [-1, 1]; blob: void depth relative
+    to its surroundings in [0, 1]); ``source`` (n,) int, the template index 0..3 or
+    :data:`BLOB_SOURCE` (-1) for a blob; ``size_px`` (n,) float64 estimated void diameter in px.
+    """
+
+    xy: np.ndarray
+    score: np.ndarray
+    source: np.ndarray
+    size_px: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.score)
+        if self.xy.shape != (n, 2) or self.source.shape != (n,) or self.size_px.shape != (n,):
+            raise ValueError(
+                f"Candidates arrays disagree: xy {self.xy.shape}, score {self.score.shape}, "
+                f"source {self.source.shape}, size_px {self.size_px.shape}"
+            )
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    @staticmethod
+    def empty() -> Candidates:
+        """No candidates."""
+        return Candidates(
+            xy=np.zeros((0, 2)), score=np.zeros(0), source=np.zeros(0, int), size_px=np.zeros(0)
+        )
+
+    @staticmethod
+    def concat(*cands: Candidates) -> Candidates:
+        """All candidates of ``cands``, in the order given."""
+        if not cands:
+            return Candidates.empty()
+        return Candidates(
+            xy=np.concatenate([c.xy for c in cands]).reshape(-1, 2),
+            score=np.concatenate([c.score for c in cands]),
+            source=np.concatenate([c.source for c in cands]).astype(int),
+            size_px=np.concatenate([c.size_px for c in cands]),
+        )
+
+
+def mask_bbox(mask: np.ndarray, margin_px: int = 0) -> tuple[int, int, int, int] | None:
+    """Bounding box ``(x0, y0, x1, y1)`` (end excluded) of the True pixels of ``mask``.
+
+    Grown by ``margin_px`` pixels on every side and clipped to the image. None if the mask is
+    empty.
+    """
+    m = np.asarray(mask, bool)
+    cols = np.flatnonzero(m.any(axis=0))
+    if cols.size == 0:
+        return None
+    rows = np.flatnonzero(m.any(axis=1))
+    h, w = m.shape
+    return (
+        max(int(cols[0]) - margin_px, 0),
+        max(int(rows[0]) - margin_px, 0),
+        min(int(cols[-1]) + 1 + margin_px, w),
+        min(int(rows[-1]) + 1 + margin_px, h),
+    )
+
+
+def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
+    h, w = shape
+    if roi is None:
+        return 0, 0, w, h
+    x0, y0, x1, y1 = (int(v) for v in roi)
+    return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+
+
+def _template_void_diameter(template: np.ndarray) -> float:
+    """Diameter in px of the disc with the area of the template's darker-than-midway pixels."""
+    t = template.astype(np.float64)
+    lo, hi = float(t.min()), float(t.max())
+    area = np.count_nonzero(t < 0.5 * (lo + hi))
+    return float(2.0 * np.sqrt(area / np.pi))
+
+
+def _parabola_vertex(left: np.ndarray, centre: np.ndarray, right: np.ndarray, valid: np.ndarray):
+    """Offset in [-0.5, 0.5] of the vertex of the parabola through three equally spaced values."""
+    curv = left - 2.0 * centre + right
+    ok = valid & (curv < 0)
+    off = 0.5 * (left - right) / np.where(ok, curv, -1.0)
+    return np.clip(np.where(ok, off, 0.0), -0.5, 0.5)
+
+
+def _parabolic_offsets(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel (dx, dy) of the peaks (ys, xs) of ``r`` (0 on the border of ``r``)."""
+    h, w = r.shape
+    c = r[ys, xs]
+    xl, xr = np.maximum(xs - 1, 0), np.minimum(xs + 1, w - 1)
+    yl, yr = np.maximum(ys - 1, 0), np.minimum(ys + 1, h - 1)
+    dx = _parabola_vertex(r[ys, xl], c, r[ys, xr], (xs > 0) & (xs < w - 1))
+    dy = _parabola_vertex(r[yl, xs], c, r[yr, xs], (ys > 0) & (ys < h - 1))
+    return dx, dy
+
+
+def normalised_correlation(image: np.ndarray, template: np.ndarray, *, stats: dict | None = None) -> np.ndarray:
+    """Zero-mean normalised cross-correlation of ``template`` at every full overlap with ``image``.
+
+    The same numbers as ``cv2.matchTemplate(..., TM_CCOEFF_NORMED)`` (output shape
+    ``(rows - th + 1, cols - tw + 1)``, entry ``[i, j]`` for the template's top-left corner at
+    pixel ``(j, i)``), computed with one ``cv2.filter2D`` and two box filters, several times
+    faster for small templates. Windows whose variance is negligible (below 1e-6 of the largest
+    window variance, or zero) get 0. ``stats``, when given, caches the box-filtered local
+    statistics per template size between calls on the same ``image``.
+    """
+    img = np.asarray(image, np.float32)
+    t = np.asarray(template, np.float32)
+    th, tw = t.shape
+    if th * tw > _DIRECT_MAX_AREA:
+        return cv2.matchTemplate(img, t, cv2.TM_CCOEFF_NORMED)
+    key = (th, tw)
+    rows, cols = img.shape[0] - th + 1, img.shape[1] - tw + 1
+    if stats is not None and key in stats:
+        var, floor = stats[key]
+    else:
+        ksize = (tw, th)
+        mean = cv2.boxFilter(img, cv2.CV_32F, ksize, borderType=cv2.BORDER_REPLICATE)
+        sq = cv2.sqrBoxFilter(img, cv2.CV_32F, ksize, borderType=cv2.BORDER_REPLICATE)
+        window = (slice(th // 2, th // 2 + rows), slice(tw // 2, tw // 2 + cols))
+        var = cv2.subtract(sq[window], cv2.multiply(mean[window], mean[window]))
+        floor = max(float(var.max()) * 1e-6, float(np.finfo(np.float32).tiny))
+        if stats is not None:
+            stats[key] = (var, floor)
+    tz = t - t.mean()
+    scale = float((tz * tz).sum()) * th * tw
+    corr = cv2.filter2D(img, cv2.CV_32F, tz, borderType=cv2.BORDER_REPLICATE)
+    corr = corr[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
+    r = cv2.divide(corr, cv2.sqrt(cv2.max(var, floor) * np.float32(scale)))
+    r[var <= floor] = 0.0
+    return r
+
+
+def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None) -> Candidates:
+    """Candidates where a template matches with normalised correlation >= ``threshold``.
+
+    ``image`` (rows, cols) uint8 or float; ``templates`` a sequence of 2-D arrays with odd
+    sides (see :func:`cut_template`); ``threshold`` in [-1, 1]; ``roi`` ``(x0, y0, x1, y1)``
+    (end excluded) limits where template centres may lie (None: the whole image).
+
+    Computes the TM_CCOEFF_NORMED correlation (:func:`normalised_correlation`) on the ROI
+    only (grown by half a template), keeps local maxima of the
+    correlation (3 x 3 dilate-and-compare) and refines each with a parabola through its
+    neighbours along x and along y. A candidate's position is the template's centre pixel at
+    the refined peak, its score the correlation there, its size the diameter of the
+    template's dark void.
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise ValueError(f"image must be 2-D, got shape {img.shape}")
+    x0, y0, x1, y1 = _clip_roi(roi, img.shape)
+    found = []
+    stats: dict = {}
+    crops: dict = {}
+    for index, template in enumerate(templates):
+        t = np.asarray(template)
+        if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
+            raise ValueError(f"template {index}: sides must be odd, got shape {t.shape}")
+        t = t.astype(np.float32, copy=False)
+        if float(t.max()) == float(t.min()):
+            raise ValueError(f"template {index} is flat (all pixels equal)")
+        hy, hx = t.shape[0] // 2, t.shape[1] // 2
+        cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
+        cx1, cy1 = min(x1 + hx, img.shape[1]), min(y1 + hy, img.shape[0])
+        if cx1 - cx0 < t.shape[1] or cy1 - cy0 < t.shape[0]:
+            continue
+        crop = crops.get((hx, hy))
+        if crop is None:
+            crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
+        r = normalised_correlation(crop, t, stats=stats)
+        peaks = (r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold)
+        flat = np.flatnonzero(peaks)
+        if flat.size == 0:
+            continue
+        ys, xs = np.divmod(flat, r.shape[1])
+        dx, dy = _parabolic_offsets(r, ys, xs)
+        px = cx0 + hx + xs + dx
+        py = cy0 + hy + ys + dy
+        inside = (px >= x0 - 0.5) & (px < x1 - 0.5) & (py >= y0 - 0.5) & (py < y1 - 0.5)
+        n = int(inside.sum())
+        found.append(
+            Candidates(
+                xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
+                score=np.clip(r[ys, xs][inside].astype(np.float64), -1.0, 1.0),
+                source=np.full(n, index, int),
+                size_px=np.full(n, _template_void_diameter(t)),
+            )
+        )
+    return Candidates.concat(*found) if found else Candidates.empty()
+
+
+def _disc_offsets(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d = np.arange(-radius, radius + 1)
+    dy, dx = np.meshgrid(d, d, indexing="ij")
+    return dx.ravel(), dy.ravel(), np.hypot(dx, dy).ravel()
+
+
+def _gather(img: np.ndarray, cx: np.ndarray, cy: np.ndarray, dx: np.ndarray, dy: np.ndarray):
+    px = np.clip(cx[:, None] + dx[None, :], 0, img.shape[1] - 1)
+    py = np.clip(cy[:, None] + dy[None, :], 0, img.shape[0] - 1)
+    return img[py, px], px, py
+
+
+def refine_dark_centroid(
+    image: np.ndarray, xy: np.ndarray, size_px: np.ndarray, *, iterations: int = 2
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel centres and depth scores of dark voids near ``xy``.
+
+    ``image`` (rows, cols); ``xy`` (n, 2) starting positions in px; ``size_px`` (n,) void
+    diameters in px. Around each start, the surroundings' level is the mean of the ring
+    ``size/2 + 2 <= d <= size/2 + 3.5`` px, the void's depth is that level minus the darkest
+    pixel within ``size/2 + 1.5`` px, and the centre is the centroid of the darkness
+    ``max(level - I - 0.1 * depth, 0)`` within ``size/2 + 1.5`` px, recomputed ``iterations``
+    times around the last centre. Returns (centres (n, 2), score (n,) = depth / level in [0, 1]).
+    """
+    img = np.asarray(image, np.float32)
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    radius = 0.5 * np.asarray(size_px, np.float64).reshape(-1)
+    if len(xy) == 0:
+        return xy.copy(), np.zeros(0)
+    dx, dy, dist = _disc_offsets(int(np.ceil(radius.max())) + 4)
+    inner = dist[None, :] <= radius[:, None] + 1.5
+    ring = (dist[None, :] >= radius[:, None] + 2.0) & (dist[None, :] <= radius[:, None] + 3.5)
+    centre = xy.copy()
+    score = np.zeros(len(xy))
+    for _ in range(max(int(iterations), 1)):
+        cx = np.floor(centre[:, 0] + 0.5).astype(np.intp)
+        cy = np.floor(centre[:, 1] + 0.5).astype(np.intp)
+        vals, px, py = _gather(img, cx, cy, dx, dy)
+        level = (vals * ring).sum(axis=1) / ring.sum(axis=1)
+        core = np.where(inner, vals, np.inf).min(axis=1)
+        depth = np.maximum(level - core, 0.0)
+        weight = np.maximum(level[:, None] - vals - 0.1 * depth[:, None], 0.0) * inner
+        total = weight.sum(axis=1)
+        ok = total > 0
+        safe = np.where(ok, total, 1.0)
+        new = np.column_stack([(weight * px).sum(axis=1) / safe, (weight * py).sum(axis=1) / safe])
+        centre = np.where(ok[:, None], new, centre)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            score = np.where(level > 0, np.clip(depth / level, 0.0, 1.0), 0.0)
+    return centre, score
+
+
+def _in_mask(mask: np.ndarray, xy: np.ndarray, size_px: np.ndarray) -> np.ndarray:
+    """True where a void at ``xy`` lies in ``mask``: its pixel is True, or it is a hole in the
+    mask (more than half of 8 points on the circle of radius size/2 + 1.5 px are True)."""
+    h, w = mask.shape
+    ix = np.clip(np.floor(xy[:, 0] + 0.5).astype(np.intp), 0, w - 1)
+    iy = np.clip(np.floor(xy[:, 1] + 0.5).astype(np.intp), 0, h - 1)
+    at = mask[iy, ix]
+    ang = np.arange(8) * (np.pi / 4)
+    rr = 0.5 * size_px[:, None] + 1.5
+    rx = np.clip(np.floor(xy[:, :1] + rr * np.cos(ang) + 0.5).astype(np.intp), 0, w - 1)
+    ry = np.clip(np.floor(xy[:, 1:] + rr * np.sin(ang) + 0.5).astype(np.intp), 0, h - 1)
+    return at | (mask[ry, rx].sum(axis=1) > 4)
+
+
+def detect_blobs(
+    image: np.ndarray,
+    *,
+    min_threshold: float,
+    max_threshold: float,
+    threshold_step: float,
+    min_area: float,
+    max_area: float,
+    min_circularity: float,
+    min_convexity: float,
+    min_inertia: float,
+    roi=None,
+    mask=None,
+    min_repeatability: int = 2,
+) -> Candidates:
+    """Dark blobs found by ``cv2.SimpleBlobDetector`` (blobColor 0), refined to sub-pixel.
+
+    ``image`` (rows, cols) uint8 (other types are clipped to 0..255); thresholds in grey
+    levels (the detector binarises at ``min_threshold``, ``+ threshold_step``, ... below
+    ``max_threshold`` and keeps blobs seen at ``min_repeatability`` levels, capped at the
+    number of levels); areas in px²; ``min_circularity``, ``min_convexity``, ``min_inertia``
+    (inertia ratio) in [0, 1]. ``roi`` ``(x0, y0, x1, y1)`` (end excluded) limits where blob
+    centres may lie; ``mask`` (rows, cols) bool, when given, drops blobs outside it (a blob
+    that is a hole in the mask counts as inside).
+
+    Each keypoint is refined with :func:`refine_dark_centroid`; the score is the void's depth
+    relative to its surroundings in [0, 1], the size the keypoint's diameter in px.
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise ValueError(f"image must be 2-D, got shape {img.shape}")
+    if img.dtype != np.uint8:
+        img = np.clip(np.nan_to_num(img), 0, 255).astype(np.uint8)
+    if not min_threshold < max_threshold or threshold_step <= 0:
+        raise ValueError(
+            f"blob thresholds need min_threshold < max_threshold and threshold_step > 0, got "
+            f"{min_threshold}, {max_threshold}, {threshold_step}"
+        )
+    x0, y0, x1, y1 = _clip_roi(roi, img.shape)
+    if x1 <= x0 or y1 <= y0:
+        return Candidates.empty()
+    pad = int(np.ceil(np.sqrt(max(max_area, 1.0) / np.pi))) + 4
+    cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
+    cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
+    n_levels = int(np.ceil((max_threshold - min_threshold) / threshold_step))
+
+    params = cv2.SimpleBlobDetector_Params()
+    params.minThreshold = float(min_threshold)
+    params.maxThreshold = float(max_threshold)
+    params.thresholdStep = float(threshold_step)
+    params.minRepeatability = int(max(1, min(min_repeatability, n_levels)))
+    params.minDistBetweenBlobs = 1.0
+    params.filterByColor = True
+    params.blobColor = 0
+    params.filterByArea = True
+    params.minArea = float(min_area)
+    params.maxArea = float(max_area)
+    params.filterByCircularity = True
+    params.minCircularity = float(min_circularity)
+    params.maxCircularity = 1e9
+    params.filterByConvexity = True
+    params.minConvexity = float(min_convexity)
+    params.maxConvexity = 1e9
+    params.filterByInertia = True
+    params.minInertiaRatio = float(min_inertia)
+    params.maxInertiaRatio = 1e9
+    keypoints = cv2.SimpleBlobDetector_create(params).detect(img[cy0:cy1, cx0:cx1])
+    if not keypoints:
+        return Candidates.empty()
+    kp = np.array([(k.pt[0] + cx0, k.pt[1] + cy0, k.size) for k in keypoints], np.float64)
+    size = np.maximum(kp[:, 2], 1.0)
+    xy, score = refine_dark_centroid(img, kp[:, :2], size)
+    keep = (xy[:, 0] >= x0 - 0.5) & (xy[:, 0] < x1 - 0.5) & (xy[:, 1] >= y0 - 0.5) & (xy[:, 1] < y1 - 0.5)
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        if m.shape != img.shape:
+            raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+        keep &= _in_mask(m, xy, size)
+    n = int(keep.sum())
+    return Candidates(
+        xy=xy[keep], score=score[keep], source=np.full(n, BLOB_SOURCE, int), size_px=size[keep]
+    )
+
+
+def cut_template(image: np.ndarray, center_xy, size_px: int) -> np.ndarray:
+    """A ``size_px`` x ``size_px`` patch of ``image`` centred exactly on ``center_xy`` (px).
+
+    ``size_px`` must be odd and >= 3. Sub-pixel centres are resampled bilinearly
+    (``cv2.getRectSubPix``), so the patch's centre pixel is the given point. Raises
+    ValueError if the patch would reach outside the image. Returns the image's dtype
+    (uint8 stays uint8).
+    """
+    img = np.asarray(image)
+    size = int(size_px)
+    if size != size_px or size < 3 or size % 2 == 0:
+        raise ValueError(f"template size must be an odd whole number >= 3 px, got {size_px}")
+    cx, cy = (float(v) for v in center_xy)
+    half = size // 2
+    h, w = img.shape[:2]
+    if cx - half < 0 or cy - half < 0 or cx + half > w - 1 or cy + half > h - 1:
+        raise ValueError(
+            f"template of {size} px at ({cx:.2f}, {cy:.2f}) reaches outside the {w} x {h} image"
+        )
+    src = img if img.dtype in (np.uint8, np.float32) else img.astype(np.float32)
+    return cv2.getRectSubPix(src, (size, size), (cx, cy))
+
+
+def save_template(path: str | os.PathLike, template: np.ndarray, *, force: bool = False) -> None:
+    """Write ``template`` as an 8-bit grey PNG (atomically; refuses an existing file unless
+    ``force``). Float templates are rounded and clipped to 0..255."""
+    t = np.asarray(template)
+    if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
+        raise ValueError(f"template sides must be odd, got shape {t.shape}")
+    if t.dtype != np.uint8:
+        t = np.clip(np.rint(t), 0, 255).astype(np.uint8)
+    refuse_existing(path, force)
+    ok, buf = cv2.imencode(".png", t)
+    if not ok:
+        raise UtmrError(f"{path}: could not encode the template as PNG")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def load_template(path: str | os.PathLike) -> np.ndarray:
+    """Read a template PNG as a 2-D uint8 array (colour PNGs are converted to grey).
+
+    Raises :class:`UtmrError` naming the file if it is missing, not an image, or has an even
+    side.
+    """
+    try:
+        data = np.fromfile(os.fspath(path), np.uint8)
+    except OSError as exc:
+        raise UtmrError(f"{path}: cannot read template ({exc.strerror or exc})") from exc
+    t = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
+    if t is None:
+        raise UtmrError(f"{path}: not a readable PNG image")
+    if t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
+        raise UtmrError(f"{path}: template sides must be odd, got {t.shape[1]} x {t.shape[0]} px")
+    return t

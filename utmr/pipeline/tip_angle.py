@@ -1,0 +1,147 @@
+"""Stage 11: the angle between the wire's tip and the nearer vessel wall.
+
+Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel at (0, 0)).
+Angles are measured in pixel space (square pixels assumed).
+
+Box: ``box_width_px`` x ``box_height_px``, centred on the tip and aligned to the image axes
+(not to the wire), so the same box is drawn whatever the wire does. Inside it:
+
+- wire direction: from the farthest spline sample of the run of samples inside the box that
+  starts at the tip, to the tip sample (it points forwards, towards the tip);
+- walls: the mask's edge pixels (lumen pixels with a background 4-neighbour; outside the
+  image counts as background) inside the box, split by the side of the wire's line they lie
+  on. "Left" and "right" are as seen on screen looking along the wire towards the tip. Each
+  side with at least :data:`MIN_WALL_PIXELS` pixels gets a line from ``cv2.fitLine`` (L2);
+- angle: between the wire direction and the wall line nearer to the tip, in degrees
+  [0, 90] (the acute angle between the two lines).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+MIN_WALL_PIXELS = 3
+
+
+@dataclass(frozen=True)
+class TipAngle:
+    """Tip angle and the geometry it came from.
+
+    ``angle_deg`` angle between the wire and the nearer wall, degrees in [0, 90];
+    ``wire_direction`` (2,) unit vector towards the tip; ``left_wall_direction`` /
+    ``right_wall_direction`` (2,) unit vectors of the fitted wall lines, oriented like the
+    wire (None where that side had too few edge pixels); ``box`` ``(x0, y0, x1, y1)`` in px
+    (float, the box's outer edges); ``nearer`` "left" or "right", the wall the angle refers
+    to; ``left_angle_deg`` / ``right_angle_deg`` each wall's angle (None without a line);
+    ``left_wall_point`` / ``right_wall_point`` (2,) a point on each fitted line (None
+    without a line); ``wire_start_xy`` (2,) the spline sample the direction starts from.
+    """
+
+    angle_deg: float
+    wire_direction: np.ndarray
+    left_wall_direction: np.ndarray | None
+    right_wall_direction: np.ndarray | None
+    box: tuple[float, float, float, float]
+    nearer: str
+    left_angle_deg: float | None
+    right_angle_deg: float | None
+    left_wall_point: np.ndarray | None
+    right_wall_point: np.ndarray | None
+    wire_start_xy: np.ndarray
+
+
+def _edge_pixels(mask: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """(n, 2) [x, y] of lumen pixels with a background 4-neighbour in columns x0..x1-1,
+    rows y0..y1-1."""
+    h, w = mask.shape
+    padded = np.zeros((y1 - y0 + 2, x1 - x0 + 2), bool)
+    sy0, sy1 = max(y0 - 1, 0), min(y1 + 1, h)
+    sx0, sx1 = max(x0 - 1, 0), min(x1 + 1, w)
+    padded[sy0 - (y0 - 1) : sy1 - (y0 - 1), sx0 - (x0 - 1) : sx1 - (x0 - 1)] = mask[sy0:sy1, sx0:sx1]
+    core = padded[1:-1, 1:-1]
+    interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+    ys, xs = np.nonzero(core & ~interior)
+    return np.column_stack([xs + x0, ys + y0]).astype(np.float64)
+
+
+def _fit(points: np.ndarray, wire_dir: np.ndarray):
+    if len(points) < MIN_WALL_PIXELS:
+        return None, None, None
+    vx, vy, px, py = cv2.fitLine(points.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
+    d = np.array([vx, vy], np.float64)
+    d /= np.hypot(*d)
+    if d @ wire_dir < 0:
+        d = -d
+    angle = float(np.degrees(np.arccos(np.clip(abs(d @ wire_dir), 0.0, 1.0))))
+    return d, np.array([px, py], np.float64), angle
+
+
+def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_height_px: float) -> TipAngle:
+    """Angle between the wire near its tip and the nearer vessel wall (see module docstring).
+
+    ``mask`` (rows, cols) bool lumen; ``spline_xy`` (k, 2) spline samples in px (from the tip,
+    as :class:`utmr.pipeline.wire.Wire` gives them; the sample nearest ``tip_xy`` is taken as
+    the tip sample either way); ``tip_xy`` (2,) px; box sides in px.
+
+    Raises ValueError when the box holds fewer than two spline samples or no wall line.
+    """
+    m = np.asarray(mask, bool)
+    if m.ndim != 2:
+        raise ValueError(f"mask must be 2-D, got shape {m.shape}")
+    if not (box_width_px > 0 and box_height_px > 0):
+        raise ValueError(f"tip box sides must be positive, got {box_width_px} x {box_height_px} px")
+    spline = np.asarray(spline_xy, np.float64).reshape(-1, 2)
+    tip = np.asarray(tip_xy, np.float64).reshape(2)
+    bx0, bx1 = tip[0] - 0.5 * box_width_px, tip[0] + 0.5 * box_width_px
+    by0, by1 = tip[1] - 0.5 * box_height_px, tip[1] + 0.5 * box_height_px
+    box = (float(bx0), float(by0), float(bx1), float(by1))
+    if len(spline) < 2:
+        raise ValueError("fewer than two spline samples")
+    inside = (spline[:, 0] >= bx0) & (spline[:, 0] <= bx1) & (spline[:, 1] >= by0) & (spline[:, 1] <= by1)
+    start = int(np.argmin(np.hypot(*(spline - tip).T)))
+    if not inside[start]:
+        raise ValueError("the tip's spline sample is outside the tip box")
+    fwd = inside[start:]
+    end_fwd = start + (int(np.argmin(fwd)) - 1 if not fwd.all() else len(fwd) - 1)
+    back = inside[: start + 1][::-1]
+    end_back = start - (int(np.argmin(back)) - 1 if not back.all() else len(back) - 1)
+    far = end_fwd if end_fwd - start >= start - end_back else end_back
+    if far == start:
+        raise ValueError("fewer than two spline samples inside the tip box; make the box larger")
+    wire = spline[start] - spline[far]
+    wire_dir = wire / np.hypot(*wire)
+
+    h, w = m.shape
+    ix0, iy0 = max(int(np.ceil(bx0)), 0), max(int(np.ceil(by0)), 0)
+    ix1, iy1 = min(int(np.floor(bx1)) + 1, w), min(int(np.floor(by1)) + 1, h)
+    edges = _edge_pixels(m, ix0, iy0, ix1, iy1) if ix1 > ix0 and iy1 > iy0 else np.zeros((0, 2))
+    rel = edges - spline[start]
+    cross = wire_dir[0] * rel[:, 1] - wire_dir[1] * rel[:, 0]
+    left_dir, left_pt, left_angle = _fit(edges[cross < 0], wire_dir)
+    right_dir, right_pt, right_angle = _fit(edges[cross > 0], wire_dir)
+    if left_dir is None and right_dir is None:
+        raise ValueError("no vessel wall inside the tip box")
+
+    def gap(direction, point):
+        if direction is None:
+            return np.inf
+        v = tip - point
+        return abs(direction[0] * v[1] - direction[1] * v[0])
+
+    nearer = "left" if gap(left_dir, left_pt) <= gap(right_dir, right_pt) else "right"
+    return TipAngle(
+        angle_deg=left_angle if nearer == "left" else right_angle,
+        wire_direction=wire_dir,
+        left_wall_direction=left_dir,
+        right_wall_direction=right_dir,
+        box=box,
+        nearer=nearer,
+        left_angle_deg=left_angle,
+        right_angle_deg=right_angle,
+        left_wall_point=left_pt,
+        right_wall_point=right_pt,
+        wire_start_xy=spline[far].copy(),
+    )

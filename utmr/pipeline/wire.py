@@ -1,0 +1,183 @@
+"""Stage 9: order the markers along the wire, pick the tip end, fit and sample a spline.
+
+Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel at (0, 0)).
+
+Ordering: the markers are joined by their minimum spanning tree (Euclidean) and the wire is
+the tree's longest path (its diameter), walked from one end to the other. This follows a
+curved wire in any direction (S-curves, U-turns) as long as neighbouring markers along the
+wire are closer to each other than to markers on other parts of the wire. Markers off that
+path (side branches of the tree, usually false detections) are left out of the wire;
+``Wire.order`` says which input markers were used. A wire that loops back onto itself is not
+supported.
+
+Tip choice (first rule that decides):
+
+1. ``marker_size`` given and the two end markers differ in size by at least
+   :data:`SIZE_RATIO` (ratio): the larger end is the tip (the tip marker is the big one).
+2. ``marker_score`` given and the end scores differ by at least :data:`SCORE_MARGIN`: the
+   higher-scoring end is the tip.
+3. ``mask`` given and the ends' distances to the image border differ by at least
+   :data:`BORDER_MARGIN_PX`: the end farther from the border is the tip (the wire enters the
+   field of view across the border, so its trailing end is the one near it).
+4. Otherwise the upper end (smaller y; then smaller x) is the tip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+
+SIZE_RATIO = 1.2
+SCORE_MARGIN = 0.1
+BORDER_MARGIN_PX = 1.0
+
+
+@dataclass(frozen=True)
+class Wire:
+    """A wire fitted through ordered markers, everything from the tip backwards.
+
+    ``markers_xy`` (m, 2) the markers used, in order along the wire from the tip;
+    ``order`` (m,) int their indices into the ``markers_xy`` given to :func:`fit_wire`;
+    ``tip_xy`` (2,) the tip marker; ``tip_rule`` which rule chose the tip ("size", "score",
+    "border" or "upper"); ``spline_xy`` (k, 2) spline samples from the tip,
+    ``k = samples_per_gap * (m - 1) + 1``, sample ``i * samples_per_gap`` lying exactly on
+    marker ``i``; ``arc_length_px`` (k,) length along the sampled spline from the tip in px.
+    """
+
+    markers_xy: np.ndarray
+    order: np.ndarray
+    tip_xy: np.ndarray
+    tip_rule: str
+    spline_xy: np.ndarray
+    arc_length_px: np.ndarray
+
+
+def _minimum_spanning_tree(dist: np.ndarray) -> list[list[int]]:
+    """Neighbour lists of the minimum spanning tree of a dense distance matrix (Prim)."""
+    m = len(dist)
+    neighbours: list[list[int]] = [[] for _ in range(m)]
+    in_tree = np.zeros(m, bool)
+    in_tree[0] = True
+    best = dist[0].copy()
+    parent = np.zeros(m, np.intp)
+    for _ in range(m - 1):
+        j = int(np.argmin(np.where(in_tree, np.inf, best)))
+        neighbours[j].append(int(parent[j]))
+        neighbours[int(parent[j])].append(j)
+        in_tree[j] = True
+        closer = dist[j] < best
+        best = np.where(closer, dist[j], best)
+        parent = np.where(closer, j, parent)
+    return neighbours
+
+
+def _tree_distances(neighbours: list[list[int]], dist: np.ndarray, start: int):
+    """Path lengths from ``start`` to every node of the tree, and each node's predecessor."""
+    length = np.full(len(neighbours), -1.0)
+    pred = np.full(len(neighbours), -1, np.intp)
+    length[start] = 0.0
+    stack = [start]
+    while stack:
+        i = stack.pop()
+        for j in neighbours[i]:
+            if length[j] < 0:
+                length[j] = length[i] + dist[i, j]
+                pred[j] = i
+                stack.append(j)
+    return length, pred
+
+
+def _longest_tree_path(points: np.ndarray) -> np.ndarray:
+    """Indices of the points along the diameter of their Euclidean minimum spanning tree."""
+    diff = points[:, None, :] - points[None, :, :]
+    dist = np.sqrt((diff * diff).sum(axis=-1))
+    neighbours = _minimum_spanning_tree(dist)
+    a = int(np.argmax(_tree_distances(neighbours, dist, 0)[0]))
+    from_a, pred = _tree_distances(neighbours, dist, a)
+    path = [int(np.argmax(from_a))]
+    while path[-1] != a:
+        path.append(int(pred[path[-1]]))
+    return np.array(path[::-1], dtype=np.intp)
+
+
+def _tip_is_last(ends_xy, ends_size, ends_score, shape) -> tuple[bool, str]:
+    """Whether the tip is the second of the two end markers, and the rule that decided."""
+    if ends_size is not None:
+        small, large = sorted(float(v) for v in ends_size)
+        if (small > 0 and large / small >= SIZE_RATIO) or (small <= 0 < large):
+            return bool(ends_size[1] > ends_size[0]), "size"
+    if ends_score is not None and abs(float(ends_score[1] - ends_score[0])) >= SCORE_MARGIN:
+        return bool(ends_score[1] > ends_score[0]), "score"
+    if shape is not None:
+        h, w = shape
+        x, y = ends_xy[:, 0], ends_xy[:, 1]
+        border = np.minimum(np.minimum(x, w - 1 - x), np.minimum(y, h - 1 - y))
+        if abs(float(border[1] - border[0])) >= BORDER_MARGIN_PX:
+            return bool(border[1] > border[0]), "border"
+    (x0, y0), (x1, y1) = ends_xy
+    return bool((y1, x1) < (y0, x0)), "upper"
+
+
+def fit_wire(
+    markers_xy,
+    *,
+    mask=None,
+    marker_score=None,
+    marker_size=None,
+    samples_per_gap: int = 10,
+    degree: int = 2,
+) -> Wire:
+    """Order ``markers_xy`` (m, 2) px along the wire, choose the tip and fit a spline.
+
+    ``mask`` (rows, cols) bool vessel mask, used only for its shape (tip rule 3);
+    ``marker_score`` / ``marker_size`` (m,) per-marker score and diameter in px (tip rules 1
+    and 2, see the module docstring). The spline is ``scipy.interpolate.splprep`` of degree
+    ``min(degree, m - 1)`` through the ordered markers (interpolating, ``s=0``) with
+    chord-length parameters; each gap between markers is sampled ``samples_per_gap`` times at
+    equal parameter steps. Repeated markers (within 1e-6 px) count once.
+
+    Raises ValueError("fewer than 2 markers") when fewer than two distinct markers remain,
+    and ValueError for a bad ``samples_per_gap`` or ``degree``.
+    """
+    pts = np.asarray(markers_xy, np.float64).reshape(-1, 2)
+    if samples_per_gap < 1 or int(samples_per_gap) != samples_per_gap:
+        raise ValueError(f"samples_per_gap must be a whole number >= 1, got {samples_per_gap}")
+    if not 1 <= degree <= 5 or int(degree) != degree:
+        raise ValueError(f"spline degree must be 1..5, got {degree}")
+    if not np.isfinite(pts).all():
+        raise ValueError("marker positions must be finite")
+    if len(pts) < 2:
+        raise ValueError("fewer than 2 markers")
+    path = _longest_tree_path(pts) if len(pts) > 2 else np.arange(2)
+    step = np.abs(np.diff(pts[path], axis=0)).max(axis=1)
+    path = path[np.concatenate([[True], step > 1e-6])]
+    if len(path) < 2:
+        raise ValueError("fewer than 2 markers")
+    size = None if marker_size is None else np.asarray(marker_size, np.float64)[path[[0, -1]]]
+    score = None if marker_score is None else np.asarray(marker_score, np.float64)[path[[0, -1]]]
+    shape = None if mask is None else np.shape(mask)
+    last, rule = _tip_is_last(pts[path[[0, -1]]], size, score, shape)
+    if last:
+        path = path[::-1]
+    ordered = pts[path]
+    m = len(ordered)
+    chord = np.hypot(*np.diff(ordered, axis=0).T)
+    u = np.concatenate([[0.0], np.cumsum(chord)])
+    u /= u[-1]
+    k = min(int(degree), m - 1)
+    tck, _ = splprep([ordered[:, 0], ordered[:, 1]], u=u, k=k, s=0)
+    steps = np.arange(samples_per_gap) / samples_per_gap
+    us = np.concatenate([(u[:-1, None] + np.diff(u)[:, None] * steps[None, :]).ravel(), [1.0]])
+    sx, sy = splev(us, tck)
+    spline = np.column_stack([sx, sy])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(spline, axis=0).T))])
+    return Wire(
+        markers_xy=ordered,
+        order=path.astype(int),
+        tip_xy=ordered[0].copy(),
+        tip_rule=rule,
+        spline_xy=spline,
+        arc_length_px=arc,
+    )
