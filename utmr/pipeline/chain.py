@@ -80,8 +80,8 @@ class _WallsOut:
     min_index: int | None
 
 
-def _needs(stage: str, what: str, upstream: _Out) -> str:
-    return f"needs {what}; {stage}: {upstream.reason}" if upstream.reason else f"needs {what}"
+def _needs(stage: str, what: str) -> str:
+    return f"needs {what}, which the {stage} stage did not give"
 
 
 class Chain:
@@ -337,9 +337,9 @@ class Chain:
             return _Out(None, OFF)
         mask, fitted = outs["mask"].value.mask, outs["wire"].value
         if mask is None:
-            return _Out(None, _needs("mask", "the vessel mask", outs["mask"]))
+            return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
-            return _Out(None, _needs("wire", "the wire", outs["wire"]))
+            return _Out(None, _needs("wire", "the wire"))
         s = p["walls"]
         if s["method"] == "exact":
             found = walls.exact_wall_distance(mask, fitted.spline_xy, spacing_mm=spacing)
@@ -357,9 +357,9 @@ class Chain:
             return _Out(None, OFF)
         mask, fitted = outs["mask"].value.mask, outs["wire"].value
         if mask is None:
-            return _Out(None, _needs("mask", "the vessel mask", outs["mask"]))
+            return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
-            return _Out(None, _needs("wire", "the wire", outs["wire"]))
+            return _Out(None, _needs("wire", "the wire"))
         s = p["tip"]
         try:
             return _Out(tip_angle.tip_angle(mask, fitted.spline_xy, fitted.tip_xy,
@@ -373,7 +373,7 @@ class Chain:
             return _Out(None, OFF)
         found = outs["walls"].value
         if found is None:
-            return _Out(None, _needs("walls", "wall distances", outs["walls"]))
+            return _Out(None, _needs("walls", "wall distances"))
         s = p["risk"]
         try:
             return _Out(risk.risk_colors(found.walls.distance_mm, safe_mm=s["safe_mm"], medium_mm=s["medium_mm"],

@@ -34,12 +34,18 @@ def _pixel(seed_xy, shape) -> tuple[int, int]:
 def fill_holes(region: np.ndarray) -> np.ndarray:
     """``region`` (2-D, nonzero = inside) with every hole filled: the pixels not connected to
     the frame's outside through the complement (4-connected). Returns a bool array."""
-    rows, cols = region.shape
-    padded = np.zeros((rows + 2, cols + 2), dtype=np.uint8)
-    padded[1:-1, 1:-1] = region != 0
-    work = np.zeros((rows + 4, cols + 4), dtype=np.uint8)
+    region = np.asarray(region)
+    inside = region.view(np.uint8) if region.dtype == bool else (region != 0).view(np.uint8)
+    out = np.zeros(region.shape, dtype=bool)
+    x, y, w, h = cv2.boundingRect(inside)
+    if w == 0 or h == 0:
+        return out
+    padded = np.zeros((h + 2, w + 2), dtype=np.uint8)
+    padded[1:-1, 1:-1] = inside[y:y + h, x:x + w] != 0
+    work = np.zeros((h + 4, w + 4), dtype=np.uint8)
     cv2.floodFill(padded, work, (0, 0), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
-    return padded[1:-1, 1:-1] != 2
+    out[y:y + h, x:x + w] = padded[1:-1, 1:-1] != 2
+    return out
 
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
@@ -86,7 +92,8 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
 
 def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold: int = 0) -> tuple[float, float]:
     """An automatic seed ``(x, y)`` px: the centre of the widest bright region, i.e. the pixel
-    farthest (Euclidean) from any dark pixel and any contour pixel.
+    farthest from any dark pixel and any contour pixel (5 x 5 approximation of the Euclidean
+    distance; the first such pixel in row order on ties).
 
     Bright means above ``threshold`` gray levels in the uint8 ``image`` (0 = Otsu's threshold);
     ``contour`` (optional, same shape, nonzero = contour) removes contour pixels from the bright
@@ -100,7 +107,7 @@ def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold
         _, bright = cv2.threshold(image, int(threshold), 255, cv2.THRESH_BINARY)
     if contour is not None:
         bright[contour != 0] = 0
-    distance = cv2.distanceTransform(bright, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    distance = cv2.distanceTransform(bright, cv2.DIST_L2, 5)
     _, peak, _, (col, row) = cv2.minMaxLoc(distance)
     if peak <= 0:
         raise MaskError("no bright pixel off the contour for an automatic seed "

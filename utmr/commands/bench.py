@@ -1,0 +1,91 @@
+"""``utmr bench [SCAN]``: per-stage and total median time of the processing chain per frame.
+
+Single-threaded (``cv2.setNumThreads(1)``), no cache (every stage runs on every frame), on the
+built-in phantom by default or on a scan. The first run is a warm-up and is not counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "time the processing chain per stage, single-threaded, on the built-in phantom or a scan"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scan", metavar="SCAN", nargs="?", help="DICOM folder, multi-frame file or PNG folder "
+                        "(default: the built-in phantom)")
+    parser.add_argument("--params", metavar="PARAMS.json", help="preset (default: data/presets/phantom.json)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="STAGE.NAME=VALUE",
+                        help="override one parameter (repeatable)")
+    parser.add_argument("--scenario", default="good_contrast", help="phantom scenario (default good_contrast)")
+    parser.add_argument("--frames", type=int, default=40, metavar="N", help="use at most N frames (default 40)")
+    parser.add_argument("--repeat", type=int, default=5, metavar="R", help="runs over the frames (default 5)")
+    parser.add_argument("--seed", metavar="X,Y", help="flood-fill seed in pixels (default: preset, else automatic)")
+    parser.add_argument("--render", action="store_true",
+                        help="also time drawing every display image (the workbench's stage viewer)")
+
+
+def _stats(values) -> str:
+    import numpy as np
+
+    a = np.asarray(values, float)
+    return f"{np.median(a):9.3f} {np.percentile(a, 90):9.3f}"
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    import cv2
+    import numpy as np
+
+    from utmr.commands.detect import parse_seed
+    from utmr.errors import UtmrError
+    from utmr.pipeline.chain import Chain
+    from utmr.pipeline.params import apply_overrides, load_preset
+    from utmr.pipeline.result import IMAGE_NAMES
+    from utmr.pipeline.schema import STAGE_NAMES
+    from utmr.resources import preset_path
+
+    if args.frames < 1 or args.repeat < 1:
+        raise UtmrError("--frames and --repeat must be at least 1")
+    cv2.setNumThreads(1)
+    params = apply_overrides(load_preset(args.params or preset_path("phantom")), args.overrides)
+    if args.scan is None:
+        from utmr.phantom import generate_phantom
+
+        scan = generate_phantom(args.scenario, n_frames=args.frames).to_scan()
+        what = f"built-in phantom, scenario {args.scenario}"
+    else:
+        from utmr.scan import read_scan
+
+        scan = read_scan(args.scan)
+        what = str(args.scan)
+    n = min(args.frames, scan.n_frames)
+    frames = [scan.display(i) for i in range(n)]
+    seed = None if args.seed is None else parse_seed(args.seed)
+    chain = Chain(params, cache=False)
+    chain.run(frames[0], spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
+    per_stage = {name: [] for name in STAGE_NAMES}
+    totals, renders = [], []
+    for _ in range(args.repeat):
+        for frame in frames:
+            result = chain.run(frame, spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
+            for name, ms in result.timings_ms.items():
+                per_stage[name].append(ms)
+            totals.append(result.total_ms)
+            if args.render:
+                t0 = time.perf_counter()
+                for name in IMAGE_NAMES:
+                    result.images[name]
+                renders.append((time.perf_counter() - t0) * 1000.0)
+    rows, cols = scan.shape
+    print(f"utmr bench: {what}; {n} frames of {cols} x {rows} px x {args.repeat} runs; 1 thread; "
+          f"preset {args.params or preset_path('phantom')}")
+    print(f"{'stage':<14}{'on':>4} {'median ms':>9} {'p90 ms':>9}")
+    for name in STAGE_NAMES:
+        print(f"{name:<14}{'yes' if params.enabled(name) else 'no':>4} {_stats(per_stage[name])}")
+    print(f"{'sum of stages':<18} {float(sum(np.median(v) for v in per_stage.values())):9.3f}")
+    print(f"{'total per frame':<18} {_stats(totals)}")
+    if renders:
+        print(f"{'display images':<18} {_stats(renders)}")
+    return 0
