@@ -443,6 +443,10 @@ class ImageView(QGraphicsView):
             if label_list is not None and j < len(label_list):
                 text = QGraphicsSimpleTextItem(str(label_list[j]), item)
                 text.setBrush(QBrush(colors[j]))
+                text.setPen(QPen(QColor(0, 0, 0, 200), 0.6))
+                font = text.font()
+                font.setBold(True)
+                text.setFont(font)
                 text.setPos(size_px / 2.0 + 2.0, -size_px / 2.0 - 12.0)
             items.append(self.add_item(item, layer))
         return items
