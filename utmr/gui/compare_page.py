@@ -183,6 +183,7 @@ class ComparePage(QWidget):
             plot.showGrid(x=True, y=True, alpha=0.25)
             plot.setLabel("left", label, color="k")
             plot.setMenuEnabled(False)
+            plot.hideButtons()
             for axis in ("left", "bottom"):
                 plot.getAxis(axis).setPen("k")
                 plot.getAxis(axis).setTextPen("k")

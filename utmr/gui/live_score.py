@@ -306,6 +306,7 @@ class LiveScorePanel(QWidget):
         self.progressBar.setMaximumHeight(14)
         layout.addWidget(self.progressBar)
         layout.addWidget(legend)
+        layout.addStretch(1)
 
     def _value_labels(self, grid: QGridLayout, row: int, prefix: str) -> tuple[QLabel, QLabel, QLabel]:
         labels = []
