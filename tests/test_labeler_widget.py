@@ -319,4 +319,7 @@ def test_standalone_window_and_screenshot_on_the_real_series(qtbot, kcl_series, 
     assert path.stat().st_size > 10_000
     states = [labeler.frameList.item(i).data(Qt.UserRole) for i in range(3)]
     assert states == ["labelled", "empty", "unconfirmed"]
+    window.tabs.setCurrentWidget(window.visualiser)
+    assert window.visualiser.truth is model.points
+    assert len(window.visualiser.view.layer_items("truth")) == 3
     window.close()

@@ -101,3 +101,23 @@ def test_export_on_the_real_series_uses_its_geometry(kcl_series, tmp_path):
     row_spacing, col_spacing = scan.pixel_spacing_mm
     expected = np.array(geo.position) + 160.0 * col_spacing * np.array(geo.orientation[:3]) + 200.0 * row_spacing * np.array(geo.orientation[3:])
     assert doc["markups"][0]["controlPoints"][0]["position"] == pytest.approx(expected.tolist())
+
+
+def test_label_command_exports_without_opening_a_window(kcl_series, tmp_path, capsys):
+    from utmr.cli import main
+    from utmr.points import save_points
+    from utmr.scan import read_scan
+
+    scan = read_scan(kcl_series)
+    points = empty_points_for_scan(scan, "truth")
+    points.frames[3].points = np.array([[100.0, 120.0]])
+    points.frames[3].status = None
+    truth = save_points(points, tmp_path / "truth.json")
+    out = tmp_path / "truth.mrk.json"
+    assert main(["label", str(kcl_series), str(truth), "--export-slicer", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert [cp["label"] for cp in doc["markups"][0]["controlPoints"]] == ["F3-1"]
+    assert main(["label", str(kcl_series), str(truth), "--export-slicer", str(out)]) == 1
+    assert "already exists" in capsys.readouterr().err
+    assert main(["label", str(kcl_series), "--export-slicer", str(out), "--force"]) == 1
+    assert "needs the POINTS.json" in capsys.readouterr().err

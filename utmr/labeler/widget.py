@@ -816,35 +816,59 @@ def _safe_name(name: str) -> str:
 
 
 def run_standalone(scan: Scan, points_path: str | Path | None, *, autosave: bool = True):
-    """A main window holding only the labeller (for ``utmr label``); returns the window."""
-    from PyQt5.QtWidgets import QMainWindow
+    """A main window with the labeller and the visualiser as tabs (for ``utmr label``); the
+    visualiser shows the labeller's truth as it is now. Returns the window (not shown)."""
+    from PyQt5.QtWidgets import QMainWindow, QTabWidget
+
+    from utmr.labeler.visualiser import VisualiserWidget
 
     class LabelWindow(QMainWindow):
         def __init__(self):
             super().__init__()
-            self.labeler = LabelerWidget(self)
+            self.tabs = QTabWidget(self)
+            self.labeler = LabelerWidget(self.tabs)
+            self.visualiser = VisualiserWidget(self.tabs)
+            self.tabs.addTab(self.labeler, "&Label")
+            self.tabs.addTab(self.visualiser, "&Visualise")
+            self.setCentralWidget(self.tabs)
             self.labeler.autosaveCheck.setChecked(autosave)
-            self.setCentralWidget(self.labeler)
             self.labeler.title_changed.connect(self.setWindowTitle)
             self.labeler.message.connect(lambda text: self.statusBar().showMessage(text, 8000))
+            self.tabs.currentChanged.connect(self._tab_changed)
             menu = self.menuBar().addMenu("&File")
             for text, keys, slot in (
                 ("&Open labels...", "Ctrl+O", self.labeler.open_dialog),
                 ("&Save", "Ctrl+S", self.labeler.save),
                 ("Save &as...", "Ctrl+Shift+S", self.labeler.save_as_dialog),
                 ("&Export Slicer markups...", "Ctrl+E", self.labeler.export_dialog),
+                ("Open &detections to compare...", "Ctrl+D", self._open_detections),
                 ("&Quit", "Ctrl+Q", self.close),
             ):
                 action = menu.addAction(text)
                 action.setShortcut(QKeySequence(keys))
                 action.triggered.connect(slot)
             self.labeler.set_scan(scan, points_path)
+            self.visualiser.set_scan(scan)
             self.setWindowTitle(self.labeler.title())
             self.resize(1400, 900)
+
+        def _tab_changed(self, index: int) -> None:
+            if self.tabs.widget(index) is self.visualiser:
+                self.visualiser.set_truth(self.labeler.model.points, self.labeler.model.path)
+                self.visualiser.go_to(self.labeler.model.frame)
+                self.visualiser.view.setFocus()
+            else:
+                self.visualiser.pause()
+                self.labeler.view.setFocus()
+
+        def _open_detections(self) -> None:
+            self.tabs.setCurrentWidget(self.visualiser)
+            self.visualiser.detections_dialog()
 
         def closeEvent(self, event):
             if self.labeler.can_close():
                 self.labeler.shutdown()
+                self.visualiser.shutdown()
                 event.accept()
             else:
                 event.ignore()
