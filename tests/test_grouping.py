@@ -2,6 +2,9 @@
 
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from utmr.pipeline.grouping import Markers, distance_mm_to_px, group_candidates
 from utmr.pipeline.markers import Candidates
@@ -78,3 +81,22 @@ def test_distance_mm_to_px():
     assert distance_mm_to_px(3.0, (1.0, 0.5)) == pytest.approx(4.0)
     with pytest.raises(ValueError):
         distance_mm_to_px(3.0, (0.0, 1.0))
+
+
+def test_components_match_scipy_on_random_clouds():
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        xy = rng.uniform(0, 60, (150, 2))
+        markers = group_candidates(cands(xy), distance_px=3.0)
+        pairs = cKDTree(xy).query_pairs(3.0, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(150, 150))
+        k, labels = connected_components(graph, directed=False)
+        assert len(markers) == k
+        assert sorted(markers.count.tolist()) == sorted(np.bincount(labels).tolist())
+
+
+def test_a_long_chain_is_one_marker():
+    xy = np.column_stack([np.arange(40) * 1.0, np.zeros(40)])[np.random.default_rng(2).permutation(40)]
+    markers = group_candidates(cands(xy), distance_px=1.0)
+    assert markers.count.tolist() == [40]
+    assert markers.xy.tolist() == [[19.5, 0.0]]

@@ -8,8 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from utmr.pipeline.markers import Candidates
@@ -47,6 +45,24 @@ def distance_mm_to_px(distance_mm: float, spacing_mm) -> float:
     return float(distance_mm) / (0.5 * (row + col))
 
 
+def _components(n: int, pairs: np.ndarray) -> np.ndarray:
+    """Connected-component labels 0..k-1 of n nodes joined by ``pairs`` (p, 2), numbered in
+    order of each component's lowest node."""
+    root = np.arange(n)
+    if len(pairs):
+        a, b = pairs[:, 0], pairs[:, 1]
+        while True:
+            low = np.minimum(root[a], root[b])
+            before = root.copy()
+            np.minimum.at(root, a, low)
+            np.minimum.at(root, b, low)
+            root = root[root]
+            if np.array_equal(root, before):
+                break
+    _, labels = np.unique(root, return_inverse=True)
+    return labels
+
+
 def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     """Merge candidates into markers by single linkage within ``distance_px`` (px).
 
@@ -71,8 +87,7 @@ def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     score = candidates.score[order]
     size = candidates.size_px[order]
     pairs = cKDTree(xy).query_pairs(float(distance_px), output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
+    labels = _components(n, pairs)
     m = int(labels.max()) + 1
     weight = np.maximum(score, 1e-6)
     wsum = np.bincount(labels, weight, m)

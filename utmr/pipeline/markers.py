@@ -12,6 +12,7 @@ pixels ``x0 <= x < x1``, ``y0 <= y < y1``; :func:`mask_bbox` returns one.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 
@@ -224,70 +225,82 @@ def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None)
     return Candidates.concat(*found) if found else Candidates.empty()
 
 
-def _disc_offsets(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=16)
+def _square_offsets(radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """(dx, dy) int offsets of every pixel in the square of half-side ``radius`` (read-only)."""
     d = np.arange(-radius, radius + 1)
-    dy, dx = np.meshgrid(d, d, indexing="ij")
-    return dx.ravel(), dy.ravel(), np.hypot(dx, dy).ravel()
+    dx = np.tile(d, len(d))
+    dy = np.repeat(d, len(d))
+    dx.flags.writeable = False
+    dy.flags.writeable = False
+    return dx, dy
 
 
-def _gather(img: np.ndarray, cx: np.ndarray, cy: np.ndarray, dx: np.ndarray, dy: np.ndarray):
-    px = np.clip(cx[:, None] + dx[None, :], 0, img.shape[1] - 1)
-    py = np.clip(cy[:, None] + dy[None, :], 0, img.shape[0] - 1)
-    return img[py, px], px, py
+def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarray | None, iterations: int):
+    """Work of :func:`refine_dark_centroid`; also returns the fraction of lumen pixels in
+    each void's ring (1 without a mask)."""
+    h, w = img.shape
+    dx, dy = _square_offsets(int(np.ceil(radius.max() + 3.5)) + 2)
+    start = np.floor(xy + 0.5)
+    bx = start[:, :1].astype(np.intp) + dx
+    by = start[:, 1:].astype(np.intp) + dy
+    flat = np.minimum(np.maximum(by, 0), h - 1) * w + np.minimum(np.maximum(bx, 0), w - 1)
+    vals = img.ravel()[flat].astype(np.float64)
+    fx = bx - xy[:, :1]
+    fy = by - xy[:, 1:]
+    d2 = fx * fx + fy * fy
+    r_in2 = (radius + 0.25) ** 2
+    ring = (d2 >= (radius + 2.0) ** 2) & (d2 <= (radius + 3.5) ** 2)
+    n_all = ring.sum(axis=1)
+    lumen = None
+    if mask is not None:
+        lumen = mask.ravel()[flat]
+        ring &= lumen
+    n_ring = ring.sum(axis=1)
+    level = (vals * ring).sum(axis=1) / np.maximum(n_ring, 1)
+    inner = d2 <= r_in2 if lumen is None else (d2 <= r_in2) & lumen
+    core = np.where(inner, vals, np.inf).min(axis=1)
+    depth = np.maximum(level - core, 0.0)
+    depth[(n_ring == 0) | ~np.isfinite(core)] = 0.0
+    dark = np.maximum(level[:, None] - vals - 0.4 * depth[:, None], 0.0)
+    if lumen is not None:
+        dark *= lumen
+    shift = np.zeros_like(xy)
+    for _ in range(max(int(iterations), 1)):
+        ux = fx - shift[:, :1]
+        uy = fy - shift[:, 1:]
+        weight = dark * (ux * ux + uy * uy <= r_in2)
+        total = weight.sum(axis=1)
+        ok = ((total > 0) & (depth > 0))[:, None]
+        step = np.column_stack([(weight * ux).sum(axis=1), (weight * uy).sum(axis=1)])
+        shift = shift + ok * step / np.where(ok, total[:, None], 1.0)
+    score = np.minimum(depth / np.maximum(level, 1e-12), 1.0)
+    return xy + shift, score, n_ring / np.maximum(n_all, 1)
 
 
 def refine_dark_centroid(
-    image: np.ndarray, xy: np.ndarray, size_px: np.ndarray, *, iterations: int = 2
+    image: np.ndarray, xy: np.ndarray, size_px: np.ndarray, *, mask: np.ndarray | None = None,
+    iterations: int = 2,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel centres and depth scores of dark voids near ``xy``.
 
     ``image`` (rows, cols); ``xy`` (n, 2) starting positions in px; ``size_px`` (n,) void
-    diameters in px. Around each start, the surroundings' level is the mean of the ring
-    ``size/2 + 2 <= d <= size/2 + 3.5`` px, the void's depth is that level minus the darkest
-    pixel within ``size/2 + 1.5`` px, and the centre is the centroid of the darkness
-    ``max(level - I - 0.1 * depth, 0)`` within ``size/2 + 1.5`` px, recomputed ``iterations``
-    times around the last centre. Returns (centres (n, 2), score (n,) = depth / level in [0, 1]).
+    diameters in px; ``mask`` (rows, cols) bool lumen, when given, limits every sum below to
+    lumen pixels, so that the dark outside of a vessel next to a void neither lowers the
+    surroundings' level nor pulls the centre. With ``r = size / 2`` and ``d`` a pixel's
+    distance from the start: the surroundings' level is the mean of the ring
+    ``r + 2 <= d <= r + 3.5`` px and the depth is that level minus the darkest pixel within
+    ``r + 0.25`` px. The centre is the centroid of the darkness ``max(level - I - 0.4 *
+    depth, 0)`` over the pixels within ``r + 0.25`` px of the current centre, recomputed
+    ``iterations`` times from the start. Returns (centres (n, 2), score (n,) = depth / level
+    in [0, 1]); a void without ring or darkness keeps its start and scores 0.
     """
-    img = np.asarray(image, np.float32)
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
-    radius = 0.5 * np.asarray(size_px, np.float64).reshape(-1)
     if len(xy) == 0:
         return xy.copy(), np.zeros(0)
-    dx, dy, dist = _disc_offsets(int(np.ceil(radius.max())) + 4)
-    inner = dist[None, :] <= radius[:, None] + 1.5
-    ring = (dist[None, :] >= radius[:, None] + 2.0) & (dist[None, :] <= radius[:, None] + 3.5)
-    centre = xy.copy()
-    score = np.zeros(len(xy))
-    for _ in range(max(int(iterations), 1)):
-        cx = np.floor(centre[:, 0] + 0.5).astype(np.intp)
-        cy = np.floor(centre[:, 1] + 0.5).astype(np.intp)
-        vals, px, py = _gather(img, cx, cy, dx, dy)
-        level = (vals * ring).sum(axis=1) / ring.sum(axis=1)
-        core = np.where(inner, vals, np.inf).min(axis=1)
-        depth = np.maximum(level - core, 0.0)
-        weight = np.maximum(level[:, None] - vals - 0.1 * depth[:, None], 0.0) * inner
-        total = weight.sum(axis=1)
-        ok = total > 0
-        safe = np.where(ok, total, 1.0)
-        new = np.column_stack([(weight * px).sum(axis=1) / safe, (weight * py).sum(axis=1) / safe])
-        centre = np.where(ok[:, None], new, centre)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            score = np.where(level > 0, np.clip(depth / level, 0.0, 1.0), 0.0)
+    radius = 0.5 * np.asarray(size_px, np.float64).reshape(-1, 1)
+    centre, score, _ = _refine(np.asarray(image), xy, radius, mask, iterations)
     return centre, score
-
-
-def _in_mask(mask: np.ndarray, xy: np.ndarray, size_px: np.ndarray) -> np.ndarray:
-    """True where a void at ``xy`` lies in ``mask``: its pixel is True, or it is a hole in the
-    mask (more than half of 8 points on the circle of radius size/2 + 1.5 px are True)."""
-    h, w = mask.shape
-    ix = np.clip(np.floor(xy[:, 0] + 0.5).astype(np.intp), 0, w - 1)
-    iy = np.clip(np.floor(xy[:, 1] + 0.5).astype(np.intp), 0, h - 1)
-    at = mask[iy, ix]
-    ang = np.arange(8) * (np.pi / 4)
-    rr = 0.5 * size_px[:, None] + 1.5
-    rx = np.clip(np.floor(xy[:, :1] + rr * np.cos(ang) + 0.5).astype(np.intp), 0, w - 1)
-    ry = np.clip(np.floor(xy[:, 1:] + rr * np.sin(ang) + 0.5).astype(np.intp), 0, h - 1)
-    return at | (mask[ry, rx].sum(axis=1) > 4)
 
 
 def detect_blobs(
@@ -313,10 +326,12 @@ def detect_blobs(
     number of levels); areas in px²; ``min_circularity``, ``min_convexity``, ``min_inertia``
     (inertia ratio) in [0, 1]. ``roi`` ``(x0, y0, x1, y1)`` (end excluded) limits where blob
     centres may lie; ``mask`` (rows, cols) bool, when given, drops blobs outside it (a blob
-    that is a hole in the mask counts as inside).
+    whose centre pixel is outside still counts as inside when more than half of its ring
+    pixels, see :func:`refine_dark_centroid`, are in the mask: a void that is a hole in it).
 
-    Each keypoint is refined with :func:`refine_dark_centroid`; the score is the void's depth
-    relative to its surroundings in [0, 1], the size the keypoint's diameter in px.
+    Each keypoint is refined with :func:`refine_dark_centroid` (given ``mask``); the score is
+    the void's depth relative to its surroundings in [0, 1], the size the keypoint's diameter
+    in px.
     """
     img = np.asarray(image)
     if img.ndim != 2:
@@ -361,13 +376,17 @@ def detect_blobs(
         return Candidates.empty()
     kp = np.array([(k.pt[0] + cx0, k.pt[1] + cy0, k.size) for k in keypoints], np.float64)
     size = np.maximum(kp[:, 2], 1.0)
-    xy, score = refine_dark_centroid(img, kp[:, :2], size)
-    keep = (xy[:, 0] >= x0 - 0.5) & (xy[:, 0] < x1 - 0.5) & (xy[:, 1] >= y0 - 0.5) & (xy[:, 1] < y1 - 0.5)
+    m = None
     if mask is not None:
         m = np.asarray(mask, bool)
         if m.shape != img.shape:
             raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
-        keep &= _in_mask(m, xy, size)
+    xy, score, lumen_ring = _refine(img, kp[:, :2], 0.5 * size[:, None], m, 2)
+    keep = (xy[:, 0] >= x0 - 0.5) & (xy[:, 0] < x1 - 0.5) & (xy[:, 1] >= y0 - 0.5) & (xy[:, 1] < y1 - 0.5)
+    if m is not None:
+        ix = np.minimum(np.maximum(np.floor(xy[:, 0] + 0.5).astype(np.intp), 0), m.shape[1] - 1)
+        iy = np.minimum(np.maximum(np.floor(xy[:, 1] + 0.5).astype(np.intp), 0), m.shape[0] - 1)
+        keep &= m[iy, ix] | (lumen_ring > 0.5)
     n = int(keep.sum())
     return Candidates(
         xy=xy[keep], score=score[keep], source=np.full(n, BLOB_SOURCE, int), size_px=size[keep]

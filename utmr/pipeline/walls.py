@@ -56,19 +56,20 @@ def _check(mask, points_xy, spacing_mm):
     return m.astype(bool, copy=False), pts, row, col
 
 
-_MAX_MAP_ROWS = 32000
+_MAX_MAP_SIDE = 32000  # cv2.remap needs map sides below 32767
 _LEVEL = 128  # the 0.5 level of a 0 / 255 mask
 
 
 def _sample(mask_u8: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``mask_u8`` (0 / 255) at float32 (x, y) of shape (n, s); 0 outside."""
-    n, s = x.shape
-    if n * s == 0:
-        return np.zeros((n, s), np.uint8)
-    if n <= _MAX_MAP_ROWS:
+    """Bilinear samples of ``mask_u8`` (0 / 255) at float32 (x, y) of shape (s, n); 0 outside."""
+    s, n = x.shape
+    if s * n == 0:
+        return np.zeros((s, n), np.uint8)
+    if n <= _MAX_MAP_SIDE:
         return cv2.remap(mask_u8, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return np.concatenate(
-        [_sample(mask_u8, x[i : i + _MAX_MAP_ROWS], y[i : i + _MAX_MAP_ROWS]) for i in range(0, n, _MAX_MAP_ROWS)]
+        [_sample(mask_u8, x[:, i : i + _MAX_MAP_SIDE], y[:, i : i + _MAX_MAP_SIDE]) for i in range(0, n, _MAX_MAP_SIDE)],
+        axis=1,
     )
 
 
@@ -80,18 +81,19 @@ def sparse_ray_distance(
     n_angles: int = 12,
     max_radius_px: float | None = None,
     step_px: float = 0.5,
-    first_chunk_px: float = 8.0,
+    first_chunk_px: float = 16.0,
 ) -> WallDistance:
     """Wall distance along ``n_angles`` rays per point (default 12: every 30 degrees).
 
-    Each ray is sampled every ``step_px`` px outwards (bilinear on the mask as 0 / 255, ``cv2.remap``,
-    all points and rays at once) until it crosses the mask's edge; the crossing is
+    Each ray is sampled every ``step_px`` px outwards (bilinear on the mask as 0 / 255,
+    ``cv2.remap``, all points and rays at once) until it crosses the mask's edge; the crossing is
     interpolated between the two samples either side of it. A point's distance is the
     shortest crossing in mm over its rays. Radii are marched in chunks (the first
     ``first_chunk_px`` px long, each next one twice as long); a ray stops when it hits or
     once it is longer in mm than its point's best hit so far, so the work follows the
-    vessel's width, not the image's. Rays that reach ``max_radius_px`` (default: the image diagonal, where every ray
-    has left the image) without a crossing count as hitting at ``max_radius_px``.
+    vessel's width, not the image's. Rays that reach ``max_radius_px`` (default: the image
+    diagonal, where every ray has left the image) without a crossing count as hitting at
+    ``max_radius_px``.
     """
     m, pts, row, col = _check(mask, points_xy, spacing_mm)
     if n_angles < 1 or step_px <= 0:
@@ -103,38 +105,37 @@ def sparse_ray_distance(
     dirs = np.column_stack([np.cos(angles), -np.sin(angles)])
     mm_per_px = np.hypot(dirs[:, 0] * col, dirs[:, 1] * row)
     mask_u8 = m.view(np.uint8) * np.uint8(255)
-    px = pts[:, 0:1].astype(np.float32)
-    py = pts[:, 1:2].astype(np.float32)
+    px = pts[:, 0].astype(np.float32)
+    py = pts[:, 1].astype(np.float32)
     dx = dirs[:, 0].astype(np.float32)
     dy = dirs[:, 1].astype(np.float32)
 
     hit_r = np.full((k, n_angles), np.inf)
-    inside = _sample(mask_u8, px, py)[:, 0] >= _LEVEL if k else np.zeros(0, bool)
+    inside = _sample(mask_u8, px[None, :], py[None, :])[0] >= _LEVEL
     active = np.repeat(inside[:, None], n_angles, axis=1)
     best_mm = np.where(inside, np.inf, 0.0)
     r0 = 0.0
     chunk = max(float(first_chunk_px), step_px)
-    while active.any() and r0 < r_max:
+    while r0 < r_max:
         pi, ai = np.nonzero(active)
+        if len(pi) == 0:
+            break
         reach = float((best_mm[pi] / mm_per_px[ai]).max())
         r1 = min(r0 + chunk, r_max, reach)
         radii = np.arange(r0, r1 + step_px, step_px, dtype=np.float32)
         radii[-1] = min(radii[-1], r_max)
-        v = _sample(
-            mask_u8,
-            px[pi] + dx[ai][:, None] * radii[None, :],
-            py[pi] + dy[ai][:, None] * radii[None, :],
-        )
+        column = radii[:, None]
+        v = _sample(mask_u8, column * dx[ai] + px[pi], column * dy[ai] + py[pi])  # (radii, rays)
         below = v < _LEVEL
-        has = below.any(axis=1)
-        j = np.argmax(below, axis=1)[has]
-        vi = v[has, j - 1].astype(np.float64)
-        vo = v[has, j].astype(np.float64)
-        frac = (vi - 127.5) / np.maximum(vi - vo, 1e-12)
-        rh = radii[j - 1] + frac * (radii[j] - radii[j - 1])
-        hit_r[pi[has], ai[has]] = rh
-        np.minimum.at(best_mm, pi[has], rh * mm_per_px[ai[has]])
-        active[pi[has], ai[has]] = False
+        hit = np.flatnonzero(below.any(axis=0))
+        j = below[:, hit].argmax(axis=0)
+        vi = v[j - 1, hit].astype(np.float64)
+        vo = v[j, hit].astype(np.float64)
+        rh = radii[j - 1] + (vi - 127.5) / np.maximum(vi - vo, 1e-12) * (radii[j] - radii[j - 1])
+        hp, ha = pi[hit], ai[hit]
+        hit_r[hp, ha] = rh
+        np.minimum.at(best_mm, hp, rh * mm_per_px[ha])
+        active[hp, ha] = False
         r0 = float(radii[-1])
         active &= best_mm[:, None] > r0 * mm_per_px[None, :]
         chunk *= 2.0
