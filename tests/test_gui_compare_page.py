@@ -320,3 +320,33 @@ def test_page_without_a_matching_scan_draws_on_a_blank_frame(qtbot, phantom, err
     assert "no matching scan" in widget.frameInfoLabel.text()
     assert not widget.runChainButton.isEnabled()
     assert math.isfinite(widget.scores[0].error.mean_mm)
+
+
+def test_page_follows_the_session(qtbot, phantom, tmp_path, errors, monkeypatch):
+    from utmr.gui.session import Session
+    from utmr.gui.settings import Settings
+
+    scan, truth = phantom
+    session = Session()
+    settings = Settings.at_file(tmp_path / "settings.ini")
+    seen = []
+    widget = ComparePage(session, settings, None,
+                         detector=lambda s, params, progress=None, cancel=None: seen.append(params) or _shifted(truth))
+    qtbot.addWidget(widget)
+    session.set_scan(scan)
+    assert widget.set_truth(truth)
+    assert np.array_equal(widget.frameView.image(), scan.display(0))
+    widget.run_chain()
+    qtbot.waitUntil(lambda: not widget.busy(), timeout=10_000)
+    assert seen == [session.params]
+    assert widget.runs[-1].label == "chain defaults"
+
+    folder = tmp_path / "points"
+    folder.mkdir()
+    path = save_points(truth, folder / "truth.json")
+    asked = []
+    monkeypatch.setattr(dialogs, "open_file", lambda parent, title, start, filters: asked.append(start) or str(path))
+    widget.choose_truth()
+    widget.choose_truth()
+    assert asked[1] == str(folder)  # the folder of the file chosen first
+    assert widget.truth.n_frames == truth.n_frames

@@ -17,10 +17,11 @@ from utmr.gui.live_score import (
     draw_point_status,
     mm_text,
     percent_text,
+    result_points,
 )
-from utmr.pipeline import Params, detect_scan
+from utmr.pipeline import Chain, Params, detect_scan
 from utmr.points import FramePoints, PointsFile, save_points
-from utmr.scan import Scan
+from utmr.scan import Scan, Window
 
 SPACING = (1.0, 0.5)  # row, col mm per pixel: dx counts half, dy in full
 TRUTH_XY = np.array([[10.0, 10.0], [20.0, 20.0], [30.0, 30.0]])
@@ -210,6 +211,22 @@ def test_new_scan_drops_truth_that_does_not_fit(qtbot):
     assert "frames" in panel.truthLabel.text()
 
 
+def test_truth_beside_the_scan_is_found_and_another_scan_drops_it(qtbot, tmp_path):
+    truth = _truth()
+    save_points(truth, tmp_path / "truth.json")
+    scan = _scan()
+    scan.path = tmp_path
+    panel = _panel(qtbot, FakeDetector(truth, {}), scan=scan)
+    assert panel.live is not None and panel.live.truth.n_frames == 3
+    assert "truth.json" in panel.truthLabel.text()
+    panel.set_scan(scan.with_window(Window(100.0, 20.0)))  # the same series, another window
+    assert panel.live is not None
+    other = _scan()
+    other.name = "other"
+    panel.set_scan(other)  # same geometry, another series: the truth no longer applies
+    assert panel.live is None
+
+
 def test_params_change_runs_the_whole_scan(qtbot):
     truth = _truth()
     results = {"good": [TRUTH_XY] * 3, "half": [MARKERS_XY, TRUTH_XY, np.zeros((0, 2))]}
@@ -296,7 +313,9 @@ def test_real_chain_on_the_phantom(qtbot, screenshot_dir):
     assert panel.scanError.text() == mm_text(expected.error.mean_mm)
 
     frame = 2
-    markers = panel.scan_result.detections.frames[frame].points
+    result = Chain(params).run(scan.display(frame), spacing_mm=scan.pixel_spacing_mm, frame_index=frame)
+    markers = result_points(result)
+    np.testing.assert_array_equal(markers, panel.scan_result.detections.frames[frame].points)
     panel.frame_result(frame, markers)
     own = expected.frames[frame]
     assert panel.frameRecall.text() == percent_text(own.recall)

@@ -51,6 +51,8 @@ STATUS_LAYER = "score"
 POINTS_FOLDER = "detections"
 """The :class:`~utmr.gui.settings.Settings` folder kind remembered for points files."""
 POINTS_FILTER = "Points files (*.json);;All files (*)"
+TRUTH_FILE_NAME = "truth.json"
+"""A truth file of this name in a scan's folder is loaded with the scan (``utmr demo`` writes one)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,6 +146,29 @@ class ScanResult:
     params: object
     detections: PointsFile
     score: RunScore
+
+
+def result_points(result) -> np.ndarray:
+    """The points a detections file records for a chain result (a
+    :class:`~utmr.pipeline.FrameResult`), as :func:`~utmr.pipeline.detect_scan` writes them:
+    ``(k, 2)`` ``[x, y]`` px. Pass these to :meth:`LiveScorePanel.frame_result` so the frame's
+    score agrees with the whole scan's."""
+    return as_points(np.asarray(result.to_frame_entry()["points"], dtype=np.float64).reshape(-1, 2), "points")
+
+
+def same_scan(a, b) -> bool:
+    """True if scans ``a`` and ``b`` are the same series (same name and path), e.g. one shown
+    with another window."""
+    return a is b or (a.name == b.name and a.path == b.path)
+
+
+def truth_beside(scan) -> Path | None:
+    """``truth.json`` in the folder ``scan`` was read from (:data:`TRUTH_FILE_NAME`), if there."""
+    folder = getattr(scan, "path", None)
+    if folder is None or not Path(folder).is_dir():
+        return None
+    candidate = Path(folder) / TRUTH_FILE_NAME
+    return candidate if candidate.is_file() else None
 
 
 def percent_text(value: float) -> str:
@@ -327,19 +352,29 @@ class LiveScorePanel(QWidget):
         return self._live
 
     def set_scan(self, scan) -> None:
-        """Follow ``scan`` (a :class:`~utmr.scan.Scan`); a loaded truth that does not fit it is
-        dropped with a message. Clears the scores shown."""
+        """Follow ``scan`` (a :class:`~utmr.scan.Scan`) and clear the scores shown.
+
+        The truth is kept for the same scan (same name and path, e.g. after a window change)
+        if it still fits, else dropped with a message. Without a truth, a ``truth.json`` in the
+        scan's folder (as ``utmr demo`` writes) is loaded when it fits.
+        """
+        same = self._scan is not None and scan is not None and same_scan(self._scan, scan)
         self._scan = scan
         self._frame = None
         self._cancel_runs()
         self._set_scan_result(None)
         self._set_frame_score(None, None)
+        if self._live is not None and not same:
+            self._drop_truth("")
         if self._live is not None and scan is not None:
             try:
                 check_matches_scan(self._live.truth, scan, self._truth_path)
             except PointsFileError as error:
                 self._drop_truth(f"Truth dropped: {error}")
                 return
+        found = truth_beside(scan) if self._live is None and scan is not None else None
+        if found is not None and self.load_truth(found):
+            return
         self._show_truth_state()
         self._request_scan_run()
 
@@ -407,8 +442,9 @@ class LiveScorePanel(QWidget):
                                              self._live.run_score(result.detections)))
 
     def frame_result(self, frame_index: int, markers_xy) -> None:
-        """The chain's markers (``(m, 2)`` px) for frame ``frame_index`` with the current
-        parameters: the frame's score updates at once and ``statuses_changed`` is emitted."""
+        """The chain's points (``(m, 2)`` px, :func:`result_points` of its result) for frame
+        ``frame_index`` with the current parameters: the frame's score updates at once and
+        ``statuses_changed`` is emitted."""
         self._frame = (int(frame_index), as_points(markers_xy, "markers"))
         self._rescore_frame()
 
@@ -585,5 +621,8 @@ __all__ = [
     "legend_html",
     "mm_text",
     "percent_text",
+    "result_points",
+    "same_scan",
+    "truth_beside",
 ]
 
