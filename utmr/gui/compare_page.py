@@ -151,8 +151,6 @@ class ComparePage(QWidget):
         self.frameSpin.valueChanged.connect(self.set_frame)
         self.previousBadButton.clicked.connect(lambda: self.jump_bad(-1))
         self.nextBadButton.clicked.connect(lambda: self.jump_bad(1))
-        self.frameView.cursor_moved.connect(self._cursor_moved)
-        self.frameView.cursor_left.connect(self._cursor_left)
 
         if session is not None:
             session.scan_changed.connect(self.set_scan)
@@ -707,14 +705,6 @@ class ComparePage(QWidget):
         return (f"<b>{run.label}</b>, frame {index}{source}: {len(frame.points)} true — "
                 f"{len(status.correct_detection_xy)} correct, {len(status.missed_xy)} missed, "
                 f"{len(status.incorrect_xy)} incorrect; mean error {mean}{where}")
-
-    def _cursor_moved(self, x: float, y: float) -> None:
-        if self.session is not None and self.scan_fits():
-            self.session.set_cursor(x, y)
-
-    def _cursor_left(self) -> None:
-        if self.session is not None:
-            self.session.set_cursor(None, None)
 
     # -- state ---------------------------------------------------------------------------------
 

@@ -317,6 +317,7 @@ class LiveScorePanel(QWidget):
 
         self.frameDetail = QLabel()
         self.frameDetail.setObjectName("liveFrameDetail")
+        self.frameDetail.setWordWrap(True)
         self.scanDetail = QLabel()
         self.scanDetail.setObjectName("liveScanDetail")
         self.scanDetail.setWordWrap(True)
