@@ -102,7 +102,7 @@ def build_vessels(config: PhantomConfig, rng: np.random.Generator) -> VesselTree
     bend = rng.uniform(-5.0, 5.0, size=3)
     aorta_xy = bezier([[xa + bend[0], -25.0], [xa + bend[1], yb * 0.35], [xa + bend[2], yb * 0.7],
                        [xa, yb - 8.0]])
-    aorta_r = np.linspace(ra, ra * 0.95, len(aorta_xy))
+    aorta_r = np.linspace(ra, ra * 0.97, len(aorta_xy))
     tubes = [Tube("aorta", aorta_xy, aorta_r)]
 
     def aorta_x(y: float) -> float:
@@ -116,7 +116,7 @@ def build_vessels(config: PhantomConfig, rng: np.random.Generator) -> VesselTree
                      [xa + 0.85 * s, yb + 0.45 * length], [xa + s, height + 25.0]])
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
         flare = np.clip(1.0 - arc / 40.0, 0.0, None) ** 2  # the bifurcation widens into the aorta
-        tubes.append(Tube(name, xy, ri * np.linspace(1.0, 0.94, len(xy)) + (0.93 * ra - ri) * flare))
+        tubes.append(Tube(name, xy, ri * np.linspace(1.0, 0.97, len(xy)) + (0.93 * ra - ri) * flare))
 
     def branch(name: str, y0: float, side: float, angle_deg: float, length_mm: float, r: float) -> Tube:
         a = np.deg2rad(angle_deg)
@@ -241,7 +241,7 @@ def build_anatomy(config: PhantomConfig, rng: np.random.Generator) -> Anatomy:
     sy, sx = config.pixel_spacing_mm
     shape = (config.rows, config.cols)
     lumen_texture = 1.0 + config.texture * upsample(smooth_field(shape, 3.0 / sx, rng), config)
-    background_texture = 1.0 + 1.5 * config.texture * upsample(smooth_field(shape, 4.0 / sx, rng), config)
+    background_texture = 1.0 + config.texture * upsample(smooth_field(shape, 6.0 / sx, rng), config)
     shading = upsample(coil_sensitivity(config, rng), config)
     signal = config.lumen_signal * shading * (
         lumen * lumen_texture + config.background_ratio * (1.0 - outer) * background_texture

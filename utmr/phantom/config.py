@@ -62,7 +62,7 @@ class PhantomConfig:
     lumen_signal: float = 1150.0
     background: str = "dark"  # "dark" (water phantom in air) or "bright" (tissue-like filling)
     background_ratio: float = 0.03  # background signal / lumen signal
-    coil_shading: float = 0.45  # peak-to-peak relative variation of the coil sensitivity
+    coil_shading: float = 0.6  # peak-to-peak relative variation of the coil sensitivity
     texture: float = 0.05  # relative amplitude of smooth lumen inhomogeneity
     noise_sigma: float = 28.0  # standard deviation of each of the real and imaginary noise channels
     rescale_slope: float = 1.98485958485958
@@ -165,7 +165,7 @@ SCENARIOS: dict[str, PhantomConfig] = {
         dephasing_time_ms=1.0,
         background="bright",
         background_ratio=0.72,
-        coil_shading=0.35,
+        coil_shading=0.4,
         noise_sigma=30.0,
         marker_radius_mm=0.30,
         tip_marker_radius_mm=0.60,

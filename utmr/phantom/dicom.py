@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from utmr.atomic import atomic_directory, atomic_write_bytes
-from utmr.phantom.generate import Phantom, sequence_name, sequence_variant
+from utmr.phantom.generate import Phantom, display_window, sequence_name, sequence_variant
 
 TRUTH_NAME = "truth.json"
 STUDY_DATE = "20240101"
@@ -32,11 +32,6 @@ def _ds(value: float) -> str:
     """A decimal string (at most 16 characters) that reads back as ``value`` where it can."""
     text = repr(float(value))
     return text if len(text) <= 16 else f"{value:.10g}"
-
-
-def _frame_window(rescaled: np.ndarray) -> tuple[float, float]:
-    high = 1.05 * float(np.percentile(rescaled, 99.7))
-    return round(high / 2.0), round(max(high, 1.0))
 
 
 def _datasets(phantom: Phantom):
@@ -123,7 +118,7 @@ def _datasets(phantom: Phantom):
         ds.BitsStored = c.bits_stored
         ds.HighBit = c.bits_stored - 1
         ds.PixelRepresentation = 0
-        center, width = _frame_window(rescaled[i])
+        center, width = (round(v) for v in display_window(rescaled[i]))
         ds.WindowCenter = f"{center:g}"
         ds.WindowWidth = f"{width:g}"
         ds.RescaleIntercept = f"{intercept:g}"

@@ -258,7 +258,14 @@ class _Scene:
             index = np.flatnonzero(pool)
             if index.size == 0 or count == 0:
                 continue
-            pick = rng.choice(index, size=min(count, index.size), replace=False)
+            pick = []
+            for candidate in rng.permutation(index):
+                placed = [candidates[j] for j in pick] + [p for group in chosen for p in group]
+                if all(np.hypot(*(candidates[candidate] - p)) > 10.0 for p in placed):
+                    pick.append(candidate)
+                if len(pick) == count:
+                    break
+            pick = np.asarray(pick, dtype=int)
             chosen.append(candidates[pick])
             limit = np.minimum(np.where(pool[pick] & (q[pick] > 0), depth[pick] - r, c.slice_thickness_mm),
                                c.slice_thickness_mm / 4.0)
@@ -368,19 +375,24 @@ def _same_state(a, b) -> bool:
         and np.allclose(a[2], b[2], atol=1e-6)
 
 
-def _window(frames_rescaled: np.ndarray) -> tuple[float, float]:
-    """A scanner-like display window: from 0 to a little above the bright lumen."""
-    high = 1.05 * float(np.percentile(frames_rescaled, 99.7))
-    return high / 2.0, max(high, 1.0)
+def display_window(rescaled: np.ndarray) -> tuple[float, float]:
+    """A scanner-like ``(center, width)`` for frames in rescaled units.
+
+    Like the scanner's windows on the shared real series: from about a tenth of the bright
+    lumen level (99th percentile) to about one and a half times it, so the lumen shows mid-grey.
+    """
+    level = max(float(np.percentile(rescaled, 99.0)), 1.0)
+    low, high = 0.1 * level, 1.55 * level
+    return (low + high) / 2.0, high - low
 
 
-def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: int = 0,
+def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: int | None = None,
                      n_frames: int | None = None) -> Phantom:
     """A synthetic MR guidewire scan with its truth, deterministic for a given ``seed``.
 
     ``scenario`` is a name in :data:`utmr.phantom.SCENARIOS` (``"good_contrast"``,
     ``"low_contrast"``) or a :class:`PhantomConfig`; ``seed`` and ``n_frames`` replace the
-    config's when given (``n_frames=None`` keeps the scenario's default of 40).
+    config's when given (``None`` keeps them: seed 0 and 40 frames for the built-in scenarios).
     """
     config = resolve_config(scenario, seed=seed, n_frames=n_frames)
     streams = np.random.SeedSequence([config.seed, STREAM_KEY]).spawn(4)
@@ -395,7 +407,7 @@ def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: i
         frames[i] = to_stored(rician_magnitude(image, config.noise_sigma, rng_noise), config)
         truth.append(scene.truth_at(t, np.abs(image).astype(np.float32)))
     slope = float(config.rescale_slope)
-    window = _window(frames.astype(np.float32) * np.float32(slope))
+    window = display_window(frames.astype(np.float32) * np.float32(slope))
     return Phantom(
         frames=frames,
         rescale=(slope, 0.0),

@@ -98,7 +98,7 @@ def build_kernel(config: PhantomConfig, radius_mm: float, susceptibility_ppm: fl
     reach = float(np.clip(max(reach_phase, reach_shift, 4.0 * radius_mm), 3.0, 30.0))
     size = _odd_fast_size(2 * int(np.ceil(reach / min(dx, dy))) + 1)
     half = size // 2
-    step = 0.6 * min(dx, dy)
+    step = max(0.6 * min(dx, dy), reach / 64.0)  # depth step, mm
     nz = 2 * int(np.ceil(reach / step))
     reach = nz * step / 2.0
 
@@ -140,7 +140,8 @@ def build_kernel(config: PhantomConfig, radius_mm: float, susceptibility_ppm: fl
     radius_px = np.hypot(*np.meshgrid(coords * dy, coords * dx, indexing="ij")) / reach
     taper = np.where(radius_px < 0.6, 1.0, np.cos(np.clip((radius_px - 0.6) / 0.4, 0, 1) * np.pi / 2) ** 2)
     cumulative = np.zeros((nz + 1, size, size), dtype=np.complex64)
-    cumulative[1:] = np.cumsum(excess * taper * step, axis=0)
+    excess *= (taper * step).astype(np.float32)
+    np.cumsum(excess, axis=0, out=cumulative[1:])
 
     return VoidKernel(half, reach, step, config.slice_thickness_mm, cumulative)
 

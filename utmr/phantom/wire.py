@@ -33,7 +33,7 @@ def marker_offsets_mm(config: PhantomConfig) -> np.ndarray:
     return np.asarray(offsets)
 
 
-def _soft_clip(g: np.ndarray, power: float = 6.0) -> np.ndarray:
+def _soft_clip(g: np.ndarray, power: float = 12.0) -> np.ndarray:
     """A smooth clip of ``g`` into [-1, 1]: near-linear inside, flat (touching) beyond +-1."""
     return g / (1.0 + np.abs(g) ** power) ** (1.0 / power)
 
@@ -113,8 +113,8 @@ def build_track(config: PhantomConfig, anatomy: Anatomy, rng: np.random.Generato
     wire_r = config.wire_diameter_mm / 2.0
     sway = config.wire_sway_mm if config.motion != "stationary" else 0.0
     room = np.clip(clearance - wire_r - 0.1, 0.0, None)
-    alpha = _soft_clip(_smooth_random(u, rng, (0.6, 0.4, 0.25), ((90, 160), (40, 80), (20, 40))))
-    lateral = alpha * np.clip(room - sway, 0.0, None)
+    alpha = _soft_clip(_smooth_random(u, rng, (0.7, 0.45, 0.25), ((90, 160), (40, 80), (20, 40))))
+    lateral = alpha * room
     beta = _soft_clip(config.wire_depth_amplitude * _smooth_random(u, rng, (1.0, 0.6), ((90, 180), (35, 70))))
     depth = beta * np.sqrt(np.clip(room**2 - lateral**2, 0.0, None))
 
