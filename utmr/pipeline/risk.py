@@ -42,13 +42,12 @@ def risk_colors(distance_mm, *, safe_mm: float, medium_mm: float, danger_mm: flo
     if len(d) < 2:
         return np.zeros((0, 3), np.uint8)
     seg = np.minimum(d[:-1], d[1:])
-    upper = np.clip((seg - medium_mm) / (safe_mm - medium_mm), 0.0, 1.0)[:, None]
-    lower = np.clip((seg - danger_mm) / (medium_mm - danger_mm), 0.0, 1.0)[:, None]
-    green, yellow, red = (np.array(c, np.float64) for c in (GREEN, YELLOW, RED))
-    rgb = np.where(
-        seg[:, None] >= medium_mm, yellow + upper * (green - yellow), red + lower * (yellow - red)
-    )
-    return np.floor(rgb + 0.5).astype(np.uint8)
+    levels = [danger_mm, medium_mm, safe_mm]
+    rgb = np.empty((len(seg), 3), np.uint8)
+    for c in range(3):
+        ramp = np.interp(seg, levels, [RED[c], YELLOW[c], GREEN[c]])
+        rgb[:, c] = np.floor(ramp + 0.5)
+    return rgb
 
 
 def _fixed(xy: np.ndarray, scale: float) -> np.ndarray:

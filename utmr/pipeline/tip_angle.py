@@ -18,6 +18,7 @@ Box: ``box_width_px`` x ``box_height_px``, centred on the tip and aligned to the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -54,7 +55,7 @@ class TipAngle:
 
 
 def _edge_pixels(mask: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
-    """(n, 2) [x, y] of lumen pixels with a background 4-neighbour in columns x0..x1-1,
+    """(n, 2) float32 [x, y] of lumen pixels with a background 4-neighbour in columns x0..x1-1,
     rows y0..y1-1."""
     h, w = mask.shape
     padded = np.zeros((y1 - y0 + 2, x1 - x0 + 2), bool)
@@ -64,19 +65,22 @@ def _edge_pixels(mask: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.nda
     core = padded[1:-1, 1:-1]
     interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
     ys, xs = np.nonzero(core & ~interior)
-    return np.column_stack([xs + x0, ys + y0]).astype(np.float64)
+    return np.column_stack([xs + x0, ys + y0]).astype(np.float32)
 
 
-def _fit(points: np.ndarray, wire_dir: np.ndarray):
+def _fit(points: np.ndarray, wire_dir: tuple[float, float]):
+    """(unit direction oriented like the wire, point on the line, angle to the wire in
+    degrees) of the L2 line through ``points``, or three Nones with too few points."""
     if len(points) < MIN_WALL_PIXELS:
         return None, None, None
-    vx, vy, px, py = cv2.fitLine(points.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
-    d = np.array([vx, vy], np.float64)
-    d /= np.hypot(*d)
-    if d @ wire_dir < 0:
-        d = -d
-    angle = float(np.degrees(np.arccos(np.clip(abs(d @ wire_dir), 0.0, 1.0))))
-    return d, np.array([px, py], np.float64), angle
+    vx, vy, px, py = (float(v) for v in cv2.fitLine(points, cv2.DIST_L2, 0, 0.01, 0.01).ravel())
+    norm = math.hypot(vx, vy)
+    vx, vy = vx / norm, vy / norm
+    dot = vx * wire_dir[0] + vy * wire_dir[1]
+    if dot < 0:
+        vx, vy, dot = -vx, -vy, -dot
+    angle = math.degrees(math.acos(min(dot, 1.0)))
+    return np.array([vx, vy]), np.array([px, py]), angle
 
 
 def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_height_px: float) -> TipAngle:
@@ -111,30 +115,31 @@ def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_h
     far = end_fwd if end_fwd - start >= start - end_back else end_back
     if far == start:
         raise ValueError("fewer than two spline samples inside the tip box; make the box larger")
-    wire = spline[start] - spline[far]
-    wire_dir = wire / np.hypot(*wire)
+    wx, wy = (float(v) for v in spline[start] - spline[far])
+    norm = math.hypot(wx, wy)
+    wire_dir = (wx / norm, wy / norm)
 
     h, w = m.shape
-    ix0, iy0 = max(int(np.ceil(bx0)), 0), max(int(np.ceil(by0)), 0)
-    ix1, iy1 = min(int(np.floor(bx1)) + 1, w), min(int(np.floor(by1)) + 1, h)
-    edges = _edge_pixels(m, ix0, iy0, ix1, iy1) if ix1 > ix0 and iy1 > iy0 else np.zeros((0, 2))
-    rel = edges - spline[start]
-    cross = wire_dir[0] * rel[:, 1] - wire_dir[1] * rel[:, 0]
+    ix0, iy0 = max(math.ceil(bx0), 0), max(math.ceil(by0), 0)
+    ix1, iy1 = min(math.floor(bx1) + 1, w), min(math.floor(by1) + 1, h)
+    edges = _edge_pixels(m, ix0, iy0, ix1, iy1) if ix1 > ix0 and iy1 > iy0 else np.zeros((0, 2), np.float32)
+    rel_x = edges[:, 0] - np.float32(spline[start, 0])
+    rel_y = edges[:, 1] - np.float32(spline[start, 1])
+    cross = np.float32(wire_dir[0]) * rel_y - np.float32(wire_dir[1]) * rel_x
     left_dir, left_pt, left_angle = _fit(edges[cross < 0], wire_dir)
     right_dir, right_pt, right_angle = _fit(edges[cross > 0], wire_dir)
     if left_dir is None and right_dir is None:
         raise ValueError("no vessel wall inside the tip box")
 
-    def gap(direction, point):
+    def gap(direction, point) -> float:
         if direction is None:
-            return np.inf
-        v = tip - point
-        return abs(direction[0] * v[1] - direction[1] * v[0])
+            return math.inf
+        return abs(direction[0] * (tip[1] - point[1]) - direction[1] * (tip[0] - point[0]))
 
     nearer = "left" if gap(left_dir, left_pt) <= gap(right_dir, right_pt) else "right"
     return TipAngle(
         angle_deg=left_angle if nearer == "left" else right_angle,
-        wire_direction=wire_dir,
+        wire_direction=np.array(wire_dir),
         left_wall_direction=left_dir,
         right_wall_direction=right_dir,
         box=box,

@@ -54,36 +54,38 @@ class Wire:
     arc_length_px: np.ndarray
 
 
-def _minimum_spanning_tree(dist: np.ndarray) -> list[list[int]]:
-    """Neighbour lists of the minimum spanning tree of a dense distance matrix (Prim)."""
+def _minimum_spanning_tree(dist: list[list[float]]) -> list[list[int]]:
+    """Neighbour lists of the minimum spanning tree of a dense distance matrix (Prim, O(m^2)
+    plain Python: markers are few)."""
     m = len(dist)
     neighbours: list[list[int]] = [[] for _ in range(m)]
-    in_tree = np.zeros(m, bool)
-    in_tree[0] = True
-    best = dist[0].copy()
-    parent = np.zeros(m, np.intp)
-    for _ in range(m - 1):
-        j = int(np.argmin(np.where(in_tree, np.inf, best)))
-        neighbours[j].append(int(parent[j]))
-        neighbours[int(parent[j])].append(j)
-        in_tree[j] = True
-        closer = dist[j] < best
-        best = np.where(closer, dist[j], best)
-        parent = np.where(closer, j, parent)
+    best = list(dist[0])
+    parent = [0] * m
+    todo = set(range(1, m))
+    while todo:
+        j = min(todo, key=best.__getitem__)
+        todo.discard(j)
+        neighbours[j].append(parent[j])
+        neighbours[parent[j]].append(j)
+        row = dist[j]
+        for i in todo:
+            if row[i] < best[i]:
+                best[i] = row[i]
+                parent[i] = j
     return neighbours
 
 
-def _tree_distances(neighbours: list[list[int]], dist: np.ndarray, start: int):
+def _tree_distances(neighbours: list[list[int]], dist: list[list[float]], start: int):
     """Path lengths from ``start`` to every node of the tree, and each node's predecessor."""
-    length = np.full(len(neighbours), -1.0)
-    pred = np.full(len(neighbours), -1, np.intp)
+    length = [-1.0] * len(neighbours)
+    pred = [-1] * len(neighbours)
     length[start] = 0.0
     stack = [start]
     while stack:
         i = stack.pop()
         for j in neighbours[i]:
             if length[j] < 0:
-                length[j] = length[i] + dist[i, j]
+                length[j] = length[i] + dist[i][j]
                 pred[j] = i
                 stack.append(j)
     return length, pred
@@ -92,13 +94,14 @@ def _tree_distances(neighbours: list[list[int]], dist: np.ndarray, start: int):
 def _longest_tree_path(points: np.ndarray) -> np.ndarray:
     """Indices of the points along the diameter of their Euclidean minimum spanning tree."""
     diff = points[:, None, :] - points[None, :, :]
-    dist = np.sqrt((diff * diff).sum(axis=-1))
+    dist = np.sqrt((diff * diff).sum(axis=-1)).tolist()
     neighbours = _minimum_spanning_tree(dist)
-    a = int(np.argmax(_tree_distances(neighbours, dist, 0)[0]))
+    from_first, _ = _tree_distances(neighbours, dist, 0)
+    a = max(range(len(from_first)), key=from_first.__getitem__)
     from_a, pred = _tree_distances(neighbours, dist, a)
-    path = [int(np.argmax(from_a))]
+    path = [max(range(len(from_a)), key=from_a.__getitem__)]
     while path[-1] != a:
-        path.append(int(pred[path[-1]]))
+        path.append(pred[path[-1]])
     return np.array(path[::-1], dtype=np.intp)
 
 
