@@ -49,6 +49,7 @@ class ConverterPage(QWidget):
         self.cancelButton.clicked.connect(self.cancel)
         self.playButton.clicked.connect(self.play_scan)
         self.headerTable.horizontalHeader().setStretchLastSection(True)
+        self.headerTable.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 6)
 
     # -- choosing ------------------------------------------------------------------------------
 
@@ -108,6 +109,8 @@ class ConverterPage(QWidget):
         self.statusLabel.setText(f"Read {scan.n_frames} frames of {scan.image_size[0]} x {scan.image_size[1]} "
                                  f"from {scan.path or scan.name}.")
         self.playButton.setEnabled(True)
+        self.log(f"read {scan.n_frames} frames from {scan.path or scan.name}; "
+                 f"{len(scan.skipped)} file(s) skipped, {len(scan.lost)} frame(s) lost")
         for name, why in scan.skipped:
             self.log(f"skipped {name}: {why}")
         for name, why in scan.lost:

@@ -4,7 +4,8 @@ The layout comes from ``qt_ui/main_window.ui`` (Qt Designer, loaded at run time)
 listed in :data:`PAGES`, one line each: a key, the title in the page list and
 ``"module:Class"`` of the page (``None`` for a page not built yet, which shows a plain
 placeholder). A page class is built as ``Class(session, settings, parent)`` and may define
-``image_views()``, ``can_close()`` and ``shutdown()``.
+``image_views()`` (for the zoom menu), ``activated()`` (brought to the front), ``can_close()``
+(before the window closes) and ``shutdown()`` (stop its workers).
 """
 
 from __future__ import annotations
@@ -48,30 +49,36 @@ class PageEntry:
 PAGES: list[PageEntry] = [
     PageEntry("converter", "Converter", "utmr.gui.converter_page:ConverterPage"),
     PageEntry("player", "Player && processing", "utmr.gui.player_page:PlayerPage"),
-    PageEntry("labeller", "Labeller", None),
-    PageEntry("compare", "Comparison", None),
+    PageEntry("labeller", "Labeller", "utmr.gui.labeller_page:LabellerPage"),
+    PageEntry("compare", "Comparison", "utmr.gui.compare_page:ComparePage"),
 ]
 
 
 class PlaceholderPage(QWidget):
-    """Stands in for a page that is not built yet, and says so."""
+    """Stands in for a page that is not built yet (or cannot be loaded), and says so."""
 
-    def __init__(self, title: str, parent: QWidget | None = None):
+    def __init__(self, title: str, why: str | None = None, parent: QWidget | None = None):
         super().__init__(parent)
-        self.title = title
+        name = title.replace("&&", "&")
         layout = QVBoxLayout(self)
-        label = QLabel(f"{title.replace('&&', '&')}: {title.replace('&&', '&').lower()} page not built yet.")
+        text = f"{name}: {name.lower()} page not built yet." if why is None else f"{name}: page not available ({why})."
+        label = QLabel(text)
         label.setAlignment(Qt.AlignCenter)
+        label.setWordWrap(True)
         label.setObjectName("placeholderLabel")
         layout.addWidget(label)
 
 
 def build_page(entry: PageEntry, session: Session, settings: Settings, parent: QWidget) -> QWidget:
-    """The page of ``entry`` (a :class:`PlaceholderPage` when its target is None)."""
+    """The page of ``entry``: a :class:`PlaceholderPage` when its target is None, or naming the
+    error when its module cannot be imported."""
     if entry.target is None:
-        return PlaceholderPage(entry.title, parent)
+        return PlaceholderPage(entry.title, None, parent)
     module_name, _, class_name = entry.target.partition(":")
-    page_class = getattr(importlib.import_module(module_name), class_name)
+    try:
+        page_class = getattr(importlib.import_module(module_name), class_name)
+    except ImportError as error:
+        return PlaceholderPage(entry.title, f"{module_name}: {error}", parent)
     return page_class(session, settings, parent)
 
 
@@ -159,7 +166,10 @@ class MainWindow(QMainWindow):
             return
         self.pageStack.setCurrentIndex(row)
         self.settings.set_page(PAGES[row].key)
-        has_stages = hasattr(self.pageStack.currentWidget(), "set_stage")
+        page = self.pageStack.currentWidget()
+        if hasattr(page, "activated"):
+            page.activated()
+        has_stages = hasattr(page, "set_stage")
         for action in (self.actionNextStage, self.actionPreviousStage):
             action.setEnabled(has_stages)
         self.menuStage.setEnabled(has_stages)

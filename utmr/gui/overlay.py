@@ -61,6 +61,16 @@ def reasons_for(result: FrameResult, image_name: str) -> list[str]:
             if stage in result.reasons]
 
 
+def reason_summary(reasons: dict[str, str]) -> str:
+    """Why stages did not run, root causes first: ``"wire: fewer than 2 markers; so no walls,
+    tip, risk"``. Switched-off stages are left out; stages that only lacked an earlier stage's
+    result (reasons starting with ``"needs "``) are named, not explained again."""
+    roots = [f"{stage}: {text}" for stage, text in reasons.items()
+             if text != "switched off" and not text.startswith("needs ")]
+    followers = [stage for stage, text in reasons.items() if text.startswith("needs ")]
+    return "; ".join(roots + ([f"so no {', '.join(followers)}"] if followers else []))
+
+
 def wire_segments(result: FrameResult) -> tuple[np.ndarray, np.ndarray] | None:
     """``(spline_xy (k, 2), segment_rgb (k - 1, 3) uint8)`` of the fitted wire, grey
     (:data:`~utmr.pipeline.chain.UNKNOWN_RGB`) where the risk is unknown; None without a wire."""

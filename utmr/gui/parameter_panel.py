@@ -1,4 +1,5 @@
-"""The parameter panel, generated from the schema (:data:`utmr.pipeline.schema.SCHEMA`).
+"""The parameter panel, generated from the schema (:data:`utmr.pipeline.schema.SCHEMA`, read when
+the panel is built).
 
 One collapsible group per stage, with its on/off box, and one editor per parameter chosen by
 the parameter's *kind* (:data:`EDITORS`): sliders with numeric fields for numbers, superqt range
@@ -39,11 +40,11 @@ from superqt import QLabeledDoubleRangeSlider, QLabeledDoubleSlider, QLabeledRan
 from utmr.errors import UtmrError
 from utmr.pipeline.markers import load_template
 from utmr.pipeline.params import Params, PresetError
+from utmr.pipeline import schema as schema_module
 from utmr.pipeline.schema import (
     MORPH_OPERATIONS,
     MORPH_SHAPES,
     MORPH_SIZE_LIMITS,
-    SCHEMA,
     MorphOp,
     Param,
     Stage,
@@ -495,9 +496,9 @@ class ParameterPanel(QWidget):
 
     params_edited = pyqtSignal(object)
 
-    def __init__(self, params: Params | None = None, parent: QWidget | None = None, schema=SCHEMA):
+    def __init__(self, params: Params | None = None, parent: QWidget | None = None):
         super().__init__(parent)
-        self.schema = schema
+        self.schema = schema_module.SCHEMA
         self.params = params if params is not None else Params.defaults()
         self.groups: dict[str, StageGroup] = {}
         self.editors: dict[str, Editor] = {}
@@ -505,7 +506,7 @@ class ParameterPanel(QWidget):
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(3)
-        for stage in schema:
+        for stage in self.schema:
             group = StageGroup(stage, self)
             self.groups[stage.name] = group
             if stage.can_disable:

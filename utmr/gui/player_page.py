@@ -5,6 +5,7 @@ Layout from ``qt_ui/player_page.ui``. The page wires widgets to the Qt-free logi
 :class:`~utmr.gui.workers.LiveChain` in a worker, latest request wins, late results refused by a
 :class:`~utmr.gui.latest.ResultGate`), :class:`~utmr.gui.parameter_panel.ParameterPanel`
 (generated from the schema), :mod:`utmr.gui.overlay` (what the final view draws and states),
+:class:`~utmr.gui.live_score.LiveScorePanel` (the score against a truth file, while tuning),
 :mod:`utmr.gui.presets` (presets with their templates) and
 :func:`~utmr.pipeline.chain.detect_scan` / :func:`~utmr.points.save_points` for whole-scan runs.
 
@@ -31,7 +32,16 @@ from utmr.errors import UtmrError
 from utmr.gui import dialogs
 from utmr.gui.image_view import ImageView
 from utmr.gui.latest import ChainReply, ChainRequest, ResultGate
-from utmr.gui.overlay import export_frame, measurements, reasons_for, stage_label, timing_rows, wire_segments
+from utmr.gui.live_score import LiveScorePanel, draw_point_status
+from utmr.gui.overlay import (
+    export_frame,
+    measurements,
+    reason_summary,
+    reasons_for,
+    stage_label,
+    timing_rows,
+    wire_segments,
+)
 from utmr.gui.parameter_panel import ParameterPanel
 from utmr.gui.playback import SPEEDS, Playback
 from utmr.gui.presets import save_preset_with_templates, store_template, template_size
@@ -118,6 +128,10 @@ class PlayerPage(QWidget):
         self.panel = ParameterPanel(session.params, self.paramHost)
         self.paramHostLayout.addWidget(self.panel)
         self.panel.params_edited.connect(self.session.set_params)
+        self.live_score = LiveScorePanel(settings, self.sideArea)
+        self.sideLayout.addWidget(self.live_score)
+        self.live_score.statuses_changed.connect(lambda status: draw_point_status(self.processedView, status))
+        self.live_score.params_changed(session.params)
         self.session.params_changed.connect(self._params_changed)
         self.session.preset_changed.connect(self._preset_changed)
         self.session.scan_changed.connect(self.set_scan)
@@ -226,6 +240,11 @@ class PlayerPage(QWidget):
     def next_stage(self, delta: int) -> None:
         self.stageCombo.setCurrentIndex((self.stageCombo.currentIndex() + delta) % self.stageCombo.count())
 
+    def activated(self) -> None:
+        """The page came to the front: the status bar shows its frame."""
+        if self.scan is not None:
+            self.session.set_frame(self.current_frame())
+
     def can_close(self) -> bool:
         """Before the window closes: offer to save changed parameters, stop a running job."""
         if not self._settle_unsaved("quitting"):
@@ -237,6 +256,7 @@ class PlayerPage(QWidget):
 
     def shutdown(self) -> None:
         self.timer.stop()
+        self.live_score.shutdown()
         if self.job is not None:
             self.job.cancel()
             self.job.wait()
@@ -270,6 +290,7 @@ class PlayerPage(QWidget):
             self.seekSlider.setValue(0)
         for view in self.image_views():
             view.clear_overlays()
+        self.live_score.set_scan(scan)
         self.show_frame(0)
         for view in self.image_views():
             view.fit_to_window()
@@ -315,6 +336,8 @@ class PlayerPage(QWidget):
             return
         self.reply = reply
         self.render_processed()
+        if reply.result is not None:
+            self.live_score.frame_result(reply.request.frame, reply.result.markers.xy)
         if self.playback is not None:
             self.playback.presented(reply.request.frame, time.monotonic())
         self.rendered.emit(reply.request.frame)
@@ -423,10 +446,10 @@ class PlayerPage(QWidget):
         lines = measurements(result).lines()
         seed = ("seed " + (f"x {result.seed_xy[0]:.1f}, y {result.seed_xy[1]:.1f} ({result.seed_source})"
                            if result.seed_xy is not None else "none"))
-        why = [f"{stage}: {text}" for stage, text in result.reasons.items() if text != "switched off"]
+        why = reason_summary(result.reasons)
         html = "<b>" + "<br>".join(lines) + "</b><br>" + seed
         if why:
-            html += "<br><span style='color:#b06000'>" + "; ".join(why) + "</span>"
+            html += f"<br><span style='color:#b06000'>{why}</span>"
         self.resultLabel.setText(html)
         cells = [f"{stage} {text}" for stage, text in timing_rows(result)]
         rows = [" &nbsp; ".join(cells[i:i + 5]) for i in range(0, len(cells), 5)]
@@ -587,6 +610,7 @@ class PlayerPage(QWidget):
     def _params_changed(self, params: Params) -> None:
         if self.panel.params != params:
             self.panel.set_params(params)
+        self.live_score.params_changed(params)
         self.request_current()
 
     def _preset_changed(self) -> None:

@@ -12,6 +12,7 @@ number) so the page can refuse a late reply (:class:`~utmr.gui.latest.ResultGate
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 import time
@@ -26,13 +27,23 @@ from utmr.gui.latest import ChainReply, ChainRequest, LatestSlot
 Job = Callable[[Callable[[int, int], None], Callable[[], bool]], Any]
 
 
+def _end_thread(thread: QThread, stop: Callable[[], None], *_args) -> None:
+    """Stop and join ``thread`` when its owner is destroyed (a window dropped without closing),
+    so Qt never destroys a running thread."""
+    stop()
+    thread.wait(30_000)
+
+
 class _JobThread(QThread):
     def __init__(self, task: "Task"):
         super().__init__(task)
         self._task = task
 
     def run(self) -> None:
-        self._task._run_job()
+        try:
+            self._task._run_job()
+        except RuntimeError:  # the Task was deleted while its job ran: nobody is left to tell
+            pass
 
 
 class Task(QObject):
@@ -56,6 +67,7 @@ class Task(QObject):
         self._cancel = threading.Event()
         self._thread = _JobThread(self)
         self._thread.finished.connect(self.finished)
+        self.destroyed.connect(functools.partial(_end_thread, self._thread, self._cancel.set))
 
     def start(self) -> None:
         self._thread.start()
@@ -99,7 +111,10 @@ class _ChainThread(QThread):
         self._live = live
 
     def run(self) -> None:
-        self._live._serve()
+        try:
+            self._live._serve()
+        except RuntimeError:  # the LiveChain was deleted: nobody is left to tell
+            pass
 
 
 class LiveChain(QObject):
@@ -117,6 +132,7 @@ class LiveChain(QObject):
         self._slot: LatestSlot[ChainRequest] = LatestSlot()
         self._busy = threading.Event()
         self._thread = _ChainThread(self)
+        self.destroyed.connect(functools.partial(_end_thread, self._thread, self._slot.close))
         self._thread.start()
 
     def submit(self, request: ChainRequest) -> None:

@@ -1,0 +1,126 @@
+"""The converter page, offscreen: the shared real series read, shown and converted through it."""
+
+import json
+
+import numpy as np
+import pytest
+from PyQt5.QtCore import Qt
+
+from utmr.convert import convert_scan
+from utmr.gui import dialogs
+from utmr.gui.converter_page import ConverterPage, default_output_folder
+from utmr.gui.session import Session
+from utmr.gui.settings import Settings
+from utmr.header import header_rows
+from utmr.scan import Scan, read_scan
+
+WAIT_MS = 60_000
+
+
+@pytest.fixture
+def page(qtbot, tmp_path, monkeypatch):
+    def unexpected(*args, **kwargs):
+        raise AssertionError(f"unexpected dialog: {args[1:3]}")
+
+    monkeypatch.setattr(dialogs, "confirm", unexpected)
+    monkeypatch.setattr(dialogs, "error", unexpected)
+    widget = ConverterPage(Session(), Settings.at_file(tmp_path / "settings.ini"))
+    qtbot.addWidget(widget)
+    widget.resize(1200, 800)
+    widget.show()
+    qtbot.waitExposed(widget)
+    yield widget
+    widget.shutdown()
+
+
+def wait_idle(page, qtbot):
+    qtbot.waitUntil(lambda: not page.busy(), timeout=WAIT_MS)
+
+
+def table_rows(page):
+    table = page.headerTable
+    return [(table.item(r, 0).text(), table.item(r, 1).text()) for r in range(table.rowCount())]
+
+
+def test_convert_the_shared_series_through_the_page(page, qtbot, kcl_series, tmp_path, screenshot_dir):
+    qtbot.keyClicks(page.sourceEdit, str(kcl_series))
+    qtbot.keyClick(page.sourceEdit, Qt.Key_Return)
+    assert page.busy()
+    wait_idle(page, qtbot)
+    assert table_rows(page) == header_rows(page.scan)
+    assert ("Manufacturer", "Philips Medical Systems") in table_rows(page)
+    assert "fps" in page.fpsSpin.specialValueText() and "1.8" in page.fpsSpin.specialValueText()
+    assert page.outputEdit.text() == str(default_output_folder(kcl_series))
+    page.grab().save(str(screenshot_dir / "converter_page.png"))
+
+    out = tmp_path / "converted"
+    page.outputEdit.setText(str(out))
+    page.bitsCombo.setCurrentIndex(1)
+    page.fpsSpin.setValue(4.0)
+    qtbot.mouseClick(page.convertButton, Qt.LeftButton)
+    assert page.busy() and page.cancelButton.isEnabled() and not page.convertButton.isEnabled()
+    wait_idle(page, qtbot)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["bits"] == 16 and manifest["fps"] == 4.0 and len(manifest["frames"]) == 100
+    assert (out / "scan.mp4").is_file()
+    assert page.progressBar.value() == page.progressBar.maximum()
+    assert "Wrote 100 PNG frames" in page.statusLabel.text()
+    back = read_scan(out)
+    assert np.array_equal(back.raw, page.scan.raw.astype(np.uint16))
+
+
+def test_asks_before_replacing_a_non_empty_output(page, qtbot, tmp_path, monkeypatch):
+    frames = np.linspace(0, 1000, 3 * 8 * 6, dtype=np.float32).reshape(3, 8, 6)
+    source = tmp_path / "source"
+    convert_scan(Scan.from_arrays(frames, frame_interval_s=0.5), source, video=False)  # a PNG folder
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    asked = []
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: asked.append(a[2]) or False)
+    page.outputEdit.setText(str(out))
+    page.set_source(source)
+    wait_idle(page, qtbot)
+    page.convert()
+    assert asked and "not empty" in asked[0]
+    assert (out / "keep.txt").read_text() == "mine" and not page.busy()
+    assert "kept" in page.statusLabel.text()
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
+    page.convert()
+    wait_idle(page, qtbot)
+    assert not (out / "keep.txt").exists() and (out / "manifest.json").is_file()
+
+
+def test_cancel_leaves_nothing_behind(page, qtbot, kcl_series, tmp_path):
+    page.set_source(kcl_series)
+    wait_idle(page, qtbot)
+    out = tmp_path / "never"
+    page.outputEdit.setText(str(out))
+    page.convert()
+    qtbot.mouseClick(page.cancelButton, Qt.LeftButton)
+    wait_idle(page, qtbot)
+    assert not out.exists()
+    assert "Cancelled" in page.statusLabel.text()
+    assert "cancelled" in page.logView.toPlainText()
+
+
+def test_skipped_files_are_logged_and_errors_shown(page, qtbot, tmp_path):
+    folder = tmp_path / "mixed"
+    convert_scan(Scan.from_arrays(np.zeros((2, 4, 4), np.float32)), folder, video=False)
+    (folder / "notes.txt").write_text("not a frame")
+    page.set_source(folder)
+    wait_idle(page, qtbot)
+    assert "skipped notes.txt" in page.logView.toPlainText()
+    page.set_source(tmp_path / "missing")
+    wait_idle(page, qtbot)
+    assert "no such file or folder" in page.statusLabel.text()
+    assert "ERROR" in page.logView.toPlainText()
+
+
+def test_play_this_scan_hands_it_to_the_session(page, qtbot, tmp_path):
+    convert_scan(Scan.from_arrays(np.ones((2, 4, 4), np.float32)), tmp_path / "s", video=False)
+    page.set_source(tmp_path / "s")
+    wait_idle(page, qtbot)
+    with qtbot.waitSignal(page.session.page_requested) as blocker:
+        qtbot.mouseClick(page.playButton, Qt.LeftButton)
+    assert blocker.args == ["player"] and page.session.scan is page.scan

@@ -1,0 +1,188 @@
+"""The main window, offscreen: pages, menus and shortcuts, status bar, remembered settings, the
+``utmr gui`` command."""
+
+import functools
+
+import pytest
+from PyQt5.QtWidgets import QLabel, QMessageBox
+
+from utmr.cli import build_parser, main
+from utmr.gui import dialogs
+from utmr.gui.app import create_window, phantom_preset
+from utmr.gui.main_window import PAGES, MainWindow, PageEntry, PlaceholderPage, build_page
+from utmr.gui.session import Session
+from utmr.gui.settings import MAX_RECENT, Settings
+from utmr.phantom import generate_phantom
+
+WAIT_MS = 30_000
+
+
+@functools.lru_cache(maxsize=1)
+def small_phantom():
+    return generate_phantom("good_contrast", n_frames=6).to_scan()
+
+
+def close(window, monkeypatch):
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: dialogs.DISCARD)
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
+    assert window.close()
+    window.deleteLater()
+
+
+@pytest.fixture
+def settings(tmp_path):
+    return Settings.at_file(tmp_path / "settings.ini")
+
+
+@pytest.fixture
+def window(qtbot, settings, monkeypatch):
+    win = MainWindow(settings=settings)
+    win.resize(1400, 900)
+    win.show()
+    qtbot.waitExposed(win)
+    yield win
+    close(win, monkeypatch)
+
+
+def test_every_page_is_listed_and_reachable_by_keyboard(window, qtbot):
+    titles = [window.pageList.item(i).text() for i in range(window.pageList.count())]
+    assert titles == ["Converter", "Player & processing", "Labeller", "Comparison"]
+    assert [e.key for e in PAGES] == ["converter", "player", "labeller", "compare"]
+    shortcuts = {a.shortcut().toString(): a for a in window.menuPages.actions()}
+    for i, entry in enumerate(PAGES):
+        shortcuts[f"Ctrl+{i + 1}"].trigger()
+        assert window.current_key() == entry.key and window.pageList.currentRow() == i
+    window.pageList.setCurrentRow(0)
+    assert window.pageStack.currentWidget() is window.page("converter")
+
+
+def test_a_page_not_built_yet_says_so_plainly(qtbot):
+    page = build_page(PageEntry("compare", "Comparison", None), Session(), None, None)
+    qtbot.addWidget(page)
+    assert isinstance(page, PlaceholderPage)
+    assert "comparison page not built yet" in page.findChild(QLabel, "placeholderLabel").text()
+    broken = build_page(PageEntry("x", "Broken", "utmr.gui.no_such_page:Page"), Session(), None, None)
+    qtbot.addWidget(broken)
+    assert "not available" in broken.findChild(QLabel, "placeholderLabel").text()
+
+
+def test_menus_hold_the_actions_with_their_shortcuts(window):
+    expected = {
+        window.actionOpenFolder: "Ctrl+O", window.actionOpenFile: "Ctrl+Shift+O",
+        window.actionOpenParams: "Ctrl+L", window.actionSaveParams: "Ctrl+S",
+        window.actionSaveParamsAs: "Ctrl+Shift+S", window.actionQuit: "Ctrl+Q",
+        window.actionZoomIn: "Ctrl+=", window.actionZoomOut: "Ctrl+-", window.actionZoomFit: "Ctrl+0",
+        window.actionShortcuts: "F1",
+    }
+    for action, keys in expected.items():
+        assert action.shortcut().toString() == keys, action.text()
+    file_menu = [a.text() for a in window.menuFile.actions()]
+    assert "&Recent scans" in file_menu and "&Quit" in file_menu
+    assert window.menuStage.actions() and window.menuRecent.isEnabled() is False
+    help_menu = [a.text() for a in window.menuHelp.actions()]
+    assert help_menu == ["&Keyboard shortcuts", "&About utmr"]
+
+
+def test_opening_a_scan_updates_status_bar_recent_list_and_folders(window, qtbot, settings, tmp_path):
+    from utmr.convert import convert_scan
+
+    folder = tmp_path / "pngs"
+    convert_scan(small_phantom(), folder, video=False)
+    task = window.open_scan(folder)
+    assert task is not None
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert window.session.scan.n_frames == 6
+    assert window.scanStatus.text() == f"scan: {folder.name}"
+    assert window.frameStatus.text().startswith("frame 1/6")
+    assert settings.recent_scans() == [str(folder.resolve())]
+    assert settings.folder("scan") == str(folder)
+    recent = [a.text() for a in window.menuRecent.actions()]
+    assert recent[0].endswith(str(folder.resolve())) and window.menuRecent.isEnabled()
+    assert window.current_key() == "player"
+
+
+def test_a_bad_scan_is_reported_not_raised(window, qtbot, tmp_path, monkeypatch):
+    shown = []
+    monkeypatch.setattr(dialogs, "error", lambda parent, title, text: shown.append(text))
+    window.open_scan(tmp_path / "nothing here")
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert shown and "no such file or folder" in shown[0]
+    assert window.session.scan is None
+
+
+def test_recent_scans_keep_the_newest_first_without_repeats(settings, tmp_path):
+    folders = []
+    for i in range(MAX_RECENT + 2):
+        folders.append(tmp_path / f"s{i}")
+        folders[-1].mkdir()
+        settings.add_recent_scan(folders[-1])
+    settings.add_recent_scan(folders[3])
+    recent = settings.recent_scans()
+    assert len(recent) == MAX_RECENT and recent[0] == str(folders[3].resolve())
+    assert len(set(recent)) == len(recent)
+
+
+def test_geometry_page_and_preset_are_remembered(qtbot, settings, tmp_path, monkeypatch):
+    first = MainWindow(settings=settings)
+    first.resize(1450, 820)
+    first.show()
+    qtbot.waitExposed(first)
+    first.show_page("converter")
+    preset = tmp_path / "p.json"
+    first.page("player").save_preset_to(preset)
+    close(first, monkeypatch)
+    again = Settings.at_file(tmp_path / "settings.ini")
+    assert again.last_preset() == str(preset.resolve()) and again.page() == "converter"
+    second = MainWindow(settings=again)
+    try:
+        assert (second.size().width(), second.size().height()) == (1450, 820)
+        assert second.current_key() == "converter"
+    finally:
+        close(second, monkeypatch)
+
+
+def test_quit_asks_about_unsaved_parameters_and_can_be_refused(window, monkeypatch):
+    player = window.page("player")
+    player.panel.set_value("edges.low_threshold", 10.0)
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: dialogs.CANCEL)
+    window.actionQuit.trigger()
+    assert window.isVisible()  # refused: the window stays
+
+
+def test_workbench_starts_on_the_phantom_with_its_preset(qtbot, settings, monkeypatch):
+    window = create_window(None, None, settings=settings)
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    params, path, name = phantom_preset()
+    assert window.session.scan.name.startswith("phantom-good_contrast")
+    assert window.session.params == params and window.session.preset_name == name
+    assert not window.session.modified
+    assert window.isVisible() and window.current_key() == "player"
+    close(window, monkeypatch)
+
+
+def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot):
+    window.session.set_scan(small_phantom())
+    labeller = window.page("labeller").labeler
+    assert labeller.scan is small_phantom()
+    window.show_page("labeller")
+    assert window.page("labeller").image_views()[0].image() is not None
+    compare = window.page("compare")
+    assert compare._scan is small_phantom()
+
+
+def test_shortcut_help_lists_the_keys(window, qtbot):
+    window.actionShortcuts.trigger()
+    boxes = [b for b in window.findChildren(QMessageBox) if b.isVisible()]
+    assert len(boxes) == 1
+    for key in ("Space", "Home / End", "[ / ]", "Ctrl+R", "Ctrl+E", "Ctrl+wheel", "Ctrl+1"):
+        assert key in boxes[0].text()
+    boxes[0].close()
+
+
+def test_gui_command_is_registered_and_refuses_a_missing_path(tmp_path, capsys):
+    parser = build_parser()
+    args = parser.parse_args(["gui", str(tmp_path), "--preset", "p.json"])
+    assert args.path == str(tmp_path) and args.preset == "p.json"
+    assert main(["gui", str(tmp_path / "missing")]) == 1
+    assert "no such file or folder" in capsys.readouterr().err
+    assert main(["gui", "--preset", str(tmp_path / "nope.json")]) == 1

@@ -1,0 +1,313 @@
+"""The player and processing page in the real main window, offscreen, on the built-in phantom
+(and the shared real series for a screenshot)."""
+
+import functools
+import re
+
+import cv2
+import numpy as np
+import pytest
+from PyQt5.QtCore import QPoint, Qt
+
+from utmr.gui import dialogs
+from utmr.gui.latest import ChainReply
+from utmr.gui.main_window import MainWindow
+from utmr.gui.settings import Settings
+from utmr.phantom import generate_phantom
+from utmr.pipeline.result import IMAGE_NAMES
+from utmr.points import check_matches_scan, load_points
+
+WAIT_MS = 10_000
+
+
+@functools.lru_cache(maxsize=1)
+def phantom():
+    return generate_phantom("good_contrast")
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, monkeypatch):
+    def unexpected(*args, **kwargs):
+        raise AssertionError(f"unexpected dialog: {args[1:3]}")
+
+    for name in ("confirm", "save_discard_cancel", "error", "open_folder", "open_file", "save_file"):
+        monkeypatch.setattr(dialogs, name, unexpected)
+    win = MainWindow(settings=Settings.at_file(tmp_path / "settings.ini"))
+    win.resize(1500, 950)
+    win.show()
+    qtbot.waitExposed(win)
+    yield win
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: dialogs.DISCARD)
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
+    assert win.close()
+    win.deleteLater()
+
+
+@pytest.fixture
+def player(window, qtbot):
+    page = window.page("player")
+    with qtbot.waitSignal(page.rendered, timeout=WAIT_MS):
+        window.session.set_scan(phantom().to_scan())
+    window.show_page("player")
+    return page
+
+
+def settle(page, qtbot):
+    """Wait until the live chain has answered every request and the answer is drawn."""
+    qtbot.waitUntil(page.live.idle, timeout=WAIT_MS)
+    qtbot.wait(20)
+
+
+def view_point(view, x, y):
+    return view.image_to_widget(x, y).toPoint()
+
+
+def test_phantom_opens_with_the_final_overlay(window, player, qtbot, screenshot_dir):
+    settle(player, qtbot)
+    result = player.reply.result
+    assert player.stage() == "overlay"
+    assert result.wire is not None, result.reasons
+    view = player.processedView
+    assert view.layer_items("wire") and view.layer_items("markers")
+    assert view.image().shape == phantom().frames.shape[1:]
+    assert "marker" in player.resultLabel.text() and "tip angle" in player.resultLabel.text()
+    assert "total" in player.timingLabel.text()
+    assert window.scanStatus.text() == f"scan: {phantom().name}"
+    assert "1.25 x 1.25 mm" in window.spacingStatus.text()
+    window.grab().save(str(screenshot_dir / "main_window_player.png"))
+
+
+def test_play_pause_and_step_from_the_keyboard(player, qtbot):
+    player.baseFpsSpin.setValue(40.0)
+    player.originalView.setFocus()
+    player.window().activateWindow()
+    qtbot.keyClick(player.originalView, Qt.Key_Space)
+    assert player.playback.playing and player.playButton.text() == "Pause"
+    qtbot.waitUntil(lambda: player.current_frame() >= 3, timeout=WAIT_MS)
+    qtbot.mouseClick(player.playButton, Qt.LeftButton)
+    assert not player.playback.playing and player.playButton.text() == "Play"
+    stopped = player.current_frame()
+    qtbot.wait(150)
+    assert player.current_frame() == stopped
+    qtbot.keyClick(player.originalView, Qt.Key_Right)
+    assert player.current_frame() == (stopped + 1) % phantom().n_frames
+    qtbot.keyClick(player.originalView, Qt.Key_End)
+    assert player.current_frame() == phantom().n_frames - 1
+    qtbot.keyClick(player.originalView, Qt.Key_Home)
+    assert player.current_frame() == 0
+    qtbot.keyClick(player.originalView, Qt.Key_BracketRight)
+    assert player.playback.speed == 2.0 and player.speedCombo.currentText() == "2x"
+    qtbot.keyClick(player.originalView, Qt.Key_L)
+    assert not player.playback.loop and not player.loopCheck.isChecked()
+    qtbot.keyClick(player.originalView, Qt.Key_S)
+    assert player.playback.mode == "scanner"
+    qtbot.keyClick(player.originalView, Qt.Key_E)
+    assert player.playback.every_frame
+
+
+def test_playing_shows_achieved_fps_and_every_frame_mode_skips_none(player, qtbot):
+    player.everyFrameCheck.setChecked(True)
+    player.baseFpsSpin.setValue(30.0)
+    shown = []
+    player.rendered.connect(shown.append)
+    player.play()
+    qtbot.waitUntil(lambda: len(shown) >= 8, timeout=WAIT_MS)
+    player.pause()
+    settle(player, qtbot)
+    assert shown[:8] == list(range(1, 9))  # every frame, in order, none skipped
+    assert player.fpsLabel.text().endswith("fps") and player.fpsLabel.text() != "- fps"
+
+
+def test_seek_slider_shows_that_frame(player, window, qtbot):
+    scan = window.session.scan
+    with qtbot.waitSignal(player.rendered, timeout=WAIT_MS, check_params_cb=lambda frame: frame == 17):
+        player.seekSlider.setValue(17)
+    assert np.array_equal(player.originalView.image(), scan.display(17))
+    assert window.session.frame == 17
+    assert window.frameStatus.text().startswith("frame 18/40")
+    assert player.reply.request.frame == 17
+
+
+def test_changing_a_slider_changes_the_output(player, window, qtbot):
+    player.set_stage("edges")
+    settle(player, qtbot)
+    before = player.processedView.image().copy()
+    slider = player.panel.editors["filter.sigma_x"].slider
+    slider.setValue(4.0)
+    qtbot.waitUntil(lambda: player.reply.request.params.get("filter.sigma_x") == 4.0, timeout=WAIT_MS)
+    settle(player, qtbot)
+    after = player.processedView.image()
+    assert not np.array_equal(before, after)
+    assert window.session.modified and "*" in player.presetLabel.text()
+
+
+def test_every_intermediate_can_be_shown(player, window, qtbot):
+    stage_menu = window.menuStage.actions()
+    assert [a.text() for a in stage_menu] == [label for _, label in player.stage_names()]
+    for name in IMAGE_NAMES:
+        player.set_stage(name)
+        settle(player, qtbot)
+        assert player.reply.request.prepare[0] == name
+        image = player.processedView.image()
+        assert image is not None and image.shape[:2] == window.session.scan.shape
+        assert player.plotView.isVisible() == (name in ("sliced", "spectrum"))
+    window.actionPreviousStage.trigger()
+    assert player.stage() == IMAGE_NAMES[-2]
+
+
+def test_click_on_the_image_sets_the_seed(player, window, qtbot):
+    x, y = (float(v) for v in phantom().seed_xy)
+    view = player.originalView
+    qtbot.mouseClick(view.viewport(), Qt.LeftButton, pos=view_point(view, x, y))
+    seed = window.session.params.get("mask.seed")
+    assert seed == pytest.approx((x, y), abs=0.6)
+    qtbot.waitUntil(lambda: player.reply.result.seed_source == "preset", timeout=WAIT_MS)
+    assert player.reply.result.seed_xy == pytest.approx(seed)
+    assert player.originalView.layer_items("seed")
+    qtbot.keyClick(view, Qt.Key_A)
+    assert window.session.params.get("mask.seed") is None
+
+
+def test_drag_a_box_cuts_a_template(player, window, qtbot):
+    settle(player, qtbot)
+    mx, my = phantom().truth[0].markers_xy[0]
+    view = player.processedView
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key_T)
+    assert player.templateModeButton.isChecked() and view.box_mode()
+    start, end = view_point(view, mx - 4.5, my - 4.5), view_point(view, mx + 4.5, my + 4.5)
+    qtbot.mousePress(view.viewport(), Qt.LeftButton, pos=start)
+    qtbot.mouseMove(view.viewport(), pos=QPoint((start.x() + end.x()) // 2, (start.y() + end.y()) // 2))
+    qtbot.mouseMove(view.viewport(), pos=end)
+    qtbot.mouseRelease(view.viewport(), Qt.LeftButton, pos=end)
+    refs = window.session.params.get("templates.templates")
+    assert len(refs) == 1
+    assert refs[0].size == 9 and refs[0].center == pytest.approx((mx, my), abs=0.6)
+    editor = player.panel.editors["templates.templates"]
+    assert len(editor.thumbnails) == 1
+    qtbot.waitUntil(lambda: "templates" not in player.reply.result.reasons, timeout=WAIT_MS)
+    assert len(player.reply.result.template_candidates) >= 1
+    editor.delete_buttons[0].click()
+    assert window.session.params.get("templates.templates") == ()
+
+
+def test_save_and_reload_a_preset(player, window, qtbot, tmp_path, monkeypatch):
+    path = tmp_path / "tuned.json"
+    player.panel.editors["edges.high_threshold"].slider.setValue(120.0)
+    assert window.session.modified
+    monkeypatch.setattr(dialogs, "save_file", lambda *a: str(path))
+    window.actionSaveParams.trigger()  # built-in parameters: Save asks where (Save as)
+    assert path.is_file() and not window.session.modified
+    assert window.session.preset_path == path and "tuned" in player.presetLabel.text()
+    tuned = window.session.params
+    player.panel.editors["edges.high_threshold"].slider.setValue(150.0)
+    asked = []
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: asked.append(a[2]) or dialogs.CANCEL)
+    window.actionOpenParams.trigger()  # unsaved change: asked first; Cancel keeps everything
+    assert asked and "unsaved" in asked[0]
+    assert window.session.params.get("edges.high_threshold") == 150.0
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: dialogs.DISCARD)
+    monkeypatch.setattr(dialogs, "open_file", lambda *a: str(path))
+    window.actionOpenParams.trigger()
+    assert window.session.params == tuned and not window.session.modified
+    assert player.panel.editors["edges.high_threshold"].value() == 120.0
+    assert window.settings.last_preset() == str(path)
+
+
+def test_run_over_the_scan_saves_detections(player, window, qtbot, tmp_path, monkeypatch):
+    path = tmp_path / "detections.json"
+    monkeypatch.setattr(dialogs, "save_file", lambda *a: str(path))
+    qtbot.mouseClick(player.runScanButton, Qt.LeftButton)
+    assert player.job is not None and player.cancelJobButton.isEnabled()
+    qtbot.waitUntil(lambda: player.job is None, timeout=60_000)
+    points = load_points(path)
+    check_matches_scan(points, window.session.scan, path)
+    assert points.kind == "detections" and points.scan == phantom().name
+    assert sum(len(f.points) for f in points.frames) > 0
+    assert "Saved detections" in player.jobLabel.text()
+
+
+def test_cancelled_detection_writes_nothing(player, qtbot, tmp_path):
+    path = tmp_path / "never.json"
+    task = player.detect_to(path)
+    task.cancel()
+    qtbot.waitUntil(lambda: player.job is None, timeout=60_000)
+    assert not path.exists()
+    assert "Cancelled" in player.jobLabel.text()
+
+
+def test_export_the_overlay_as_mp4(player, qtbot, tmp_path):
+    path = tmp_path / "overlay.mp4"
+    player.export_to(path)
+    qtbot.waitUntil(lambda: player.job is None, timeout=60_000)
+    capture = cv2.VideoCapture(str(path))
+    count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = capture.read()
+    capture.release()
+    assert ok and count == phantom().n_frames
+    rows, cols = phantom().frames.shape[1:]
+    assert frame.shape[:2] == (2 * rows, 2 * cols)
+
+
+def test_a_late_result_never_overwrites_a_newer_one(player, qtbot):
+    settle(player, qtbot)
+    shown = player.reply
+    late = ChainReply(shown.request.__class__(shown.request.seq - 1, shown.request.scan_key, 5,
+                                              shown.request.image, shown.request.spacing_mm,
+                                              shown.request.params), shown.result)
+    player._on_reply(late)
+    assert player.reply is shown
+    stale_scan = ChainReply(shown.request.__class__(10**9, shown.request.scan_key - 1, 0, shown.request.image,
+                                                    shown.request.spacing_mm, shown.request.params), shown.result)
+    player._on_reply(stale_scan)
+    assert player.reply is shown
+
+
+def test_views_zoom_and_pan_together(player, window, qtbot):
+    window.actionZoomIn.trigger()
+    window.actionZoomIn.trigger()
+    a, b = player.originalView, player.processedView
+    assert a.zoom() == pytest.approx(b.zoom()) and not a.is_fitted()
+    a.horizontalScrollBar().setValue(a.horizontalScrollBar().maximum())
+    assert b.horizontalScrollBar().value() == a.horizontalScrollBar().value()
+    window.actionZoomFit.trigger()
+    assert a.is_fitted()
+
+
+def test_status_bar_shows_the_value_under_the_cursor(player, window, qtbot):
+    settle(player, qtbot)
+    view = player.originalView
+    qtbot.mouseMove(view.viewport(), pos=view_point(view, 60.0, 80.0))
+    match = re.fullmatch(r"x (\S+)  y (\S+)  value (\S+)  \(gray (\d+)\)", window.cursorStatus.text())
+    assert match, window.cursorStatus.text()
+    x, y, value, gray = (float(v) for v in match.groups())
+    assert (x, y) == pytest.approx((60.0, 80.0), abs=0.5)  # one screen pixel at the fitted zoom
+    scan = window.session.scan
+    assert value == pytest.approx(float(scan.frames[0, 80, 60]), rel=1e-4)
+    assert gray == scan.display(0)[80, 60]
+    view.cursor_left.emit()
+    assert window.cursorStatus.text() == ""
+
+
+def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_dir):
+    player = window.page("player")
+    rendered = []
+    player.rendered.connect(rendered.append)
+    window.open_scan(kcl_series)
+    qtbot.waitUntil(lambda: not window.reading() and bool(rendered), timeout=60_000)
+    scan = window.session.scan
+    assert scan.n_frames == 100 and scan.shape == (320, 320)
+    assert player.scannerCheck.isEnabled()
+    player.seek(5)
+    settle(player, qtbot)
+    assert player.reply.request.frame == 5
+    window.grab().save(str(screenshot_dir / "player_real.png"))
+    assert window.settings.recent_scans()[0] == str(kcl_series.resolve())
+
+
+def test_processing_can_be_switched_off_for_plain_playback(player, qtbot):
+    player.processCheck.setChecked(False)
+    settle(player, qtbot)
+    player.seek(3)
+    assert "chain is off" in player.processedTitle.text()
+    assert np.array_equal(player.processedView.image(), player.originalView.image())
