@@ -317,6 +317,12 @@ def test_standalone_window_and_screenshot_on_the_real_series(qtbot, kcl_series, 
     path = screenshot_dir / "labeller_real.png"
     assert window.grab().save(str(path))
     assert path.stat().st_size > 10_000
+    model.go_to(2)
+    model.add_point(163.2, 172.6)
+    labeler.view.set_zoom(4.0)
+    labeler.view.center_on(163.0, 195.0)
+    QApplication.processEvents()
+    assert window.grab().save(str(screenshot_dir / "labeller_unconfirmed.png"))
     states = [labeler.frameList.item(i).data(Qt.UserRole) for i in range(3)]
     assert states == ["labelled", "empty", "unconfirmed"]
     window.tabs.setCurrentWidget(window.visualiser)

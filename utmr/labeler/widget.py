@@ -22,7 +22,7 @@ import numpy as np
 from PyQt5 import uic
 from PyQt5.QtCore import Qt, QTimer, pyqtSignal
 from PyQt5.QtGui import QBrush, QColor, QKeySequence
-from PyQt5.QtWidgets import QListWidgetItem, QShortcut, QTableWidgetItem, QWidget
+from PyQt5.QtWidgets import QHeaderView, QListWidgetItem, QShortcut, QTableWidgetItem, QWidget
 
 from utmr.errors import UtmrError
 from utmr.gui import dialogs
@@ -141,7 +141,10 @@ class LabelerWidget(QWidget):
         self.splitter.setStretchFactor(2, 0)
         self._sized = False
         self.pointsTable.verticalHeader().setDefaultSectionSize(20)
-        self.pointsTable.horizontalHeader().setStretchLastSection(True)
+        header = self.pointsTable.horizontalHeader()
+        header.setSectionResizeMode(0, QHeaderView.ResizeToContents)
+        header.setSectionResizeMode(1, QHeaderView.ResizeToContents)
+        header.setSectionResizeMode(2, QHeaderView.Stretch)
         self.keysLabel.setText(keys_html())
         self._connect()
         self._make_shortcuts()
@@ -481,8 +484,8 @@ class LabelerWidget(QWidget):
                 item = QTableWidgetItem(value)
                 item.setTextAlignment(Qt.AlignRight | Qt.AlignVCenter)
                 table.setItem(j, col, item)
-            label = origins[j] + ("" if confirmed[j] else " (unconfirmed)")
-            origin_item = QTableWidgetItem(label)
+            origin_item = QTableWidgetItem(origins[j] if confirmed[j] else "unconfirmed")
+            origin_item.setToolTip(f"{origins[j]}, {'confirmed' if confirmed[j] else 'not confirmed yet (Enter)'}")
             origin_item.setFlags(origin_item.flags() & ~Qt.ItemIsEditable)
             color = ORIGIN_COLORS[origins[j]] if confirmed[j] else UNCONFIRMED_COLOR
             origin_item.setForeground(QBrush(QColor(*color).darker(130)))
