@@ -73,6 +73,19 @@ def test_template_cut_from_one_disc_finds_all_to_sub_pixel(discs):
     assert np.allclose(found.size_px, 2 * 2.2, atol=0.6)
 
 
+def test_refine_removes_the_offset_of_a_badly_centred_template(discs):
+    img, centres = discs
+    off = np.array([0.6, -0.5])
+    template = cut_template(img, centres[0] + off, 9)
+    plain = match_templates(img, [template], threshold=0.7)
+    to_truth, _ = nearest(plain.xy, centres)
+    assert to_truth.min() > 0.5, "the template's offset carries over to every match"
+    mask = np.ones(img.shape, bool)
+    refined = match_templates(img, [template], threshold=0.7, refine=True, mask=mask)
+    assert nearest(refined.xy, centres)[0].max() <= 0.15
+    assert np.array_equal(refined.score, plain.score)
+
+
 def test_template_threshold_excludes_weak_voids():
     centres = row_of_discs(n=4)
     faint = np.array([[110.3, 50.6]])

@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -130,24 +131,28 @@ def _parabolic_offsets(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[n
     return dx, dy
 
 
-def normalised_correlation(image: np.ndarray, template: np.ndarray, *, stats: dict | None = None) -> np.ndarray:
+def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarray:
     """Zero-mean normalised cross-correlation of ``template`` at every full overlap with ``image``.
 
     The same numbers as ``cv2.matchTemplate(..., TM_CCOEFF_NORMED)`` (output shape
     ``(rows - th + 1, cols - tw + 1)``, entry ``[i, j]`` for the template's top-left corner at
-    pixel ``(j, i)``), computed with one ``cv2.filter2D`` and two box filters, several times
-    faster for small templates. Windows whose variance is negligible (below 1e-6 of the largest
-    window variance, or zero) get 0. ``stats``, when given, caches the box-filtered local
-    statistics per template size between calls on the same ``image``.
+    pixel ``(j, i)``), computed with one ``cv2.filter2D`` and two box filters, which is faster
+    than ``cv2.matchTemplate`` for templates of up to 11 x 11 px (larger ones, for which
+    ``filter2D`` would switch to a DFT, go to ``cv2.matchTemplate``). Windows whose variance
+    is negligible (below 1e-6 of the largest window variance, or zero) get 0.
     """
-    img = np.asarray(image, np.float32)
-    t = np.asarray(template, np.float32)
+    return _ncc(np.asarray(image, np.float32), np.asarray(template, np.float32), {})
+
+
+def _ncc(img: np.ndarray, t: np.ndarray, stats: dict) -> np.ndarray:
+    """:func:`normalised_correlation` of float32 arrays; ``stats`` keeps the local window
+    statistics per template size for further templates on the same ``img``."""
     th, tw = t.shape
     if th * tw > _DIRECT_MAX_AREA:
         return cv2.matchTemplate(img, t, cv2.TM_CCOEFF_NORMED)
     key = (th, tw)
     rows, cols = img.shape[0] - th + 1, img.shape[1] - tw + 1
-    if stats is not None and key in stats:
+    if key in stats:
         var, floor = stats[key]
     else:
         ksize = (tw, th)
@@ -156,8 +161,7 @@ def normalised_correlation(image: np.ndarray, template: np.ndarray, *, stats: di
         window = (slice(th // 2, th // 2 + rows), slice(tw // 2, tw // 2 + cols))
         var = cv2.subtract(sq[window], cv2.multiply(mean[window], mean[window]))
         floor = max(float(var.max()) * 1e-6, float(np.finfo(np.float32).tiny))
-        if stats is not None:
-            stats[key] = (var, floor)
+        stats[key] = (var, floor)
     tz = t - t.mean()
     scale = float((tz * tz).sum()) * th * tw
     corr = cv2.filter2D(img, cv2.CV_32F, tz, borderType=cv2.BORDER_REPLICATE)
@@ -167,7 +171,9 @@ def normalised_correlation(image: np.ndarray, template: np.ndarray, *, stats: di
     return r
 
 
-def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None) -> Candidates:
+def match_templates(
+    image: np.ndarray, templates, *, threshold: float, roi=None, refine: bool = False, mask=None
+) -> Candidates:
     """Candidates where a template matches with normalised correlation >= ``threshold``.
 
     ``image`` (rows, cols) uint8 or float; ``templates`` a sequence of 2-D arrays with odd
@@ -175,11 +181,14 @@ def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None)
     (end excluded) limits where template centres may lie (None: the whole image).
 
     Computes the TM_CCOEFF_NORMED correlation (:func:`normalised_correlation`) on the ROI
-    only (grown by half a template), keeps local maxima of the
-    correlation (3 x 3 dilate-and-compare) and refines each with a parabola through its
-    neighbours along x and along y. A candidate's position is the template's centre pixel at
+    only (grown by half a template), keeps local maxima of the correlation (3 x 3
+    dilate-and-compare) and refines each with a parabola through its neighbours along x and
+    along y. A candidate's position is the template's centre pixel at
     the refined peak, its score the correlation there, its size the diameter of the
-    template's dark void.
+    template's dark void. With ``refine``, each position is then moved to the centroid of the
+    void under it (:func:`refine_dark_centroid` with that size and ``mask``, the lumen, if
+    given), so that the result no longer depends on how well the template was centred when it
+    was cut; the score stays the correlation.
     """
     img = np.asarray(image)
     if img.ndim != 2:
@@ -203,7 +212,7 @@ def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None)
         crop = crops.get((hx, hy))
         if crop is None:
             crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
-        r = normalised_correlation(crop, t, stats=stats)
+        r = _ncc(crop, t, stats)
         peaks = (r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold)
         flat = np.flatnonzero(peaks)
         if flat.size == 0:
@@ -222,7 +231,14 @@ def match_templates(image: np.ndarray, templates, *, threshold: float, roi=None)
                 size_px=np.full(n, _template_void_diameter(t)),
             )
         )
-    return Candidates.concat(*found) if found else Candidates.empty()
+    if not found:
+        return Candidates.empty()
+    out = Candidates.concat(*found)
+    if refine and len(out):
+        m = None if mask is None else np.asarray(mask, bool)
+        xy, _, _ = _refine(np.asarray(image), out.xy, 0.5 * out.size_px[:, None], m, 2)
+        out = Candidates(xy=xy, score=out.score, source=out.source, size_px=out.size_px)
+    return out
 
 
 @functools.lru_cache(maxsize=16)
@@ -299,7 +315,8 @@ def refine_dark_centroid(
     if len(xy) == 0:
         return xy.copy(), np.zeros(0)
     radius = 0.5 * np.asarray(size_px, np.float64).reshape(-1, 1)
-    centre, score, _ = _refine(np.asarray(image), xy, radius, mask, iterations)
+    lumen = None if mask is None else np.asarray(mask, bool)
+    centre, score, _ = _refine(np.asarray(image), xy, radius, lumen, iterations)
     return centre, score
 
 
@@ -398,8 +415,8 @@ def cut_template(image: np.ndarray, center_xy, size_px: int) -> np.ndarray:
 
     ``size_px`` must be odd and >= 3. Sub-pixel centres are resampled bilinearly
     (``cv2.getRectSubPix``), so the patch's centre pixel is the given point. Raises
-    ValueError if the patch would reach outside the image. Returns the image's dtype
-    (uint8 stays uint8).
+    ValueError if the patch would reach outside the image. A uint8 image gives a uint8
+    template, any other a float32 one.
     """
     img = np.asarray(image)
     size = int(size_px)
@@ -416,9 +433,9 @@ def cut_template(image: np.ndarray, center_xy, size_px: int) -> np.ndarray:
     return cv2.getRectSubPix(src, (size, size), (cx, cy))
 
 
-def save_template(path: str | os.PathLike, template: np.ndarray, *, force: bool = False) -> None:
+def save_template(path: str | os.PathLike, template: np.ndarray, *, force: bool = False) -> Path:
     """Write ``template`` as an 8-bit grey PNG (atomically; refuses an existing file unless
-    ``force``). Float templates are rounded and clipped to 0..255."""
+    ``force``) and return its path. Float templates are rounded and clipped to 0..255."""
     t = np.asarray(template)
     if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
         raise ValueError(f"template sides must be odd, got shape {t.shape}")
@@ -428,7 +445,7 @@ def save_template(path: str | os.PathLike, template: np.ndarray, *, force: bool 
     ok, buf = cv2.imencode(".png", t)
     if not ok:
         raise UtmrError(f"{path}: could not encode the template as PNG")
-    atomic_write_bytes(path, buf.tobytes())
+    return atomic_write_bytes(path, buf.tobytes())
 
 
 def load_template(path: str | os.PathLike) -> np.ndarray:

@@ -115,7 +115,7 @@ def sparse_ray_distance(
     active = np.repeat(inside[:, None], n_angles, axis=1)
     best_mm = np.where(inside, np.inf, 0.0)
     r0 = 0.0
-    chunk = max(float(first_chunk_px), step_px)
+    chunk = min(max(float(first_chunk_px), step_px), (_MAX_MAP_SIDE - 2) * step_px)
     while r0 < r_max:
         pi, ai = np.nonzero(active)
         if len(pi) == 0:
@@ -138,7 +138,7 @@ def sparse_ray_distance(
         active[hp, ha] = False
         r0 = float(radii[-1])
         active &= best_mm[:, None] > r0 * mm_per_px[None, :]
-        chunk *= 2.0
+        chunk = min(2.0 * chunk, (_MAX_MAP_SIDE - 2) * step_px)
     hit_r[np.isinf(hit_r) & inside[:, None]] = r_max
     ray_mm = hit_r * mm_per_px[None, :]
     ray = np.argmin(ray_mm, axis=1) if k else np.zeros(0, np.intp)
