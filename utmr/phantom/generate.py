@@ -267,8 +267,8 @@ class _Scene:
                     break
             pick = np.asarray(pick, dtype=int)
             chosen.append(candidates[pick])
-            limit = np.minimum(np.where(pool[pick] & (q[pick] > 0), depth[pick] - r, c.slice_thickness_mm),
-                               c.slice_thickness_mm / 4.0)
+            room = np.where(q[pick] > 0, depth[pick] - r, c.slice_thickness_mm)  # stay inside the lumen
+            limit = np.minimum(room, c.slice_thickness_mm / 4.0)
             depths.append(c.slice_offset_mm + rng.uniform(-1.0, 1.0, size=len(pick)) * limit)
         if not chosen:
             return np.zeros((0, 2)), np.zeros(0)
