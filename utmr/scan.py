@@ -27,6 +27,8 @@ from utmr.errors import UtmrError
 PNG_SUFFIXES = (".png",)
 DICOM_SUFFIXES = ("", ".dcm", ".dicom", ".ima")
 MANIFEST_NAME = "manifest.json"
+# Files utmr itself writes beside frames (conversion manifest, phantom truth): not reported as skipped.
+COMPANION_NAMES = (MANIFEST_NAME, "truth.json")
 
 
 class ScanError(UtmrError):
@@ -223,7 +225,7 @@ def read_scan(
     pngs = [f for f in files if f.suffix.lower() in PNG_SUFFIXES]
     if pngs and not any(f.suffix.lower() in DICOM_SUFFIXES for f in files):
         scan = _read_png_folder(p, pngs)
-        scan.skipped = [(f.name, "not a PNG frame") for f in files if f not in pngs and f.name != MANIFEST_NAME]
+        scan.skipped = [(f.name, "not a PNG frame") for f in files if f not in pngs and f.name not in COMPANION_NAMES]
         return scan
     return _read_dicom_folder(p, files, series, progress, skip_bad_frames)
 
@@ -255,7 +257,9 @@ def _read_headers(files: list[Path], *, stop_before_pixels: bool, progress=None)
     pydicom = _pydicom()
     datasets, skipped = [], []
     for done, f in enumerate(files, 1):
-        if f.suffix.lower() in PNG_SUFFIXES or f.name == MANIFEST_NAME:
+        if f.name in COMPANION_NAMES:
+            continue
+        if f.suffix.lower() in PNG_SUFFIXES:
             skipped.append((f.name, "not DICOM (PNG or manifest in a DICOM folder)"))
             continue
         try:
