@@ -32,7 +32,7 @@ def test_shuffled_curve_is_ordered_from_the_big_tip_marker(curve):
     for seed in range(4):
         p = np.random.default_rng(seed).permutation(m)
         wire = fit_wire(truth[p], marker_size=size[p])
-        assert wire.tip_rule == "size"
+        assert wire.tip_rule == "largest"
         assert np.array_equal(wire.markers_xy, truth[::-1])
         assert np.array_equal(truth[p][wire.order], wire.markers_xy)
         assert np.array_equal(wire.tip_xy, truth[-1])
@@ -87,9 +87,12 @@ def test_off_path_marker_is_left_out():
 def test_tip_rules_in_order():
     line = np.column_stack([np.full(5, 50.0), np.linspace(10, 90, 5)])
     mask = np.ones((100, 100), bool)
-    # size beats score
+    # the dominant largest marker beats the scores
     w = fit_wire(line, marker_size=[3, 3, 3, 3, 6], marker_score=[1, 0, 0, 0, 0])
-    assert w.tip_rule == "size" and w.tip_xy.tolist() == [50.0, 90.0]
+    assert w.tip_rule == "largest" and w.tip_xy.tolist() == [50.0, 90.0]
+    # largest not dominant (the second largest is close), but the ends differ enough
+    w = fit_wire(line, marker_size=[3, 3, 4, 3.9, 4.0], marker_score=[1, 0, 0, 0, 0])
+    assert w.tip_rule == "end_size" and w.tip_xy.tolist() == [50.0, 90.0]
     # sizes too similar -> score decides
     w = fit_wire(line, marker_size=[3, 3, 3, 3, 3.3], marker_score=[0.95, 0, 0, 0, 0.5])
     assert w.tip_rule == "score" and w.tip_xy.tolist() == [50.0, 10.0]
@@ -100,6 +103,24 @@ def test_tip_rules_in_order():
     # nothing to go on -> the upper end
     w = fit_wire(line[::-1])
     assert w.tip_rule == "upper" and w.tip_xy.tolist() == [50.0, 10.0]
+
+
+def test_detections_ahead_of_the_big_tip_marker_are_dropped():
+    line = np.column_stack([np.full(8, 50.0), np.linspace(10, 150, 8)])
+    size = np.array([3, 3, 7, 3, 3, 3, 3, 3.0])  # two small ones beyond the tip marker
+    w = fit_wire(line, marker_size=size)
+    assert w.tip_rule == "largest"
+    assert np.array_equal(w.markers_xy, line[2:])
+    assert w.order.tolist() == [2, 3, 4, 5, 6, 7]
+    assert w.spline_xy.shape == (10 * 5 + 1, 2)
+
+
+def test_a_big_marker_deep_inside_the_wire_is_not_cut_at():
+    line = np.column_stack([np.full(9, 50.0), np.linspace(10, 170, 9)])
+    size = np.array([3, 3, 3, 3, 7, 3, 3, 3, 3.0])
+    w = fit_wire(line, marker_size=size, marker_score=np.r_[np.zeros(8), 1.0])
+    assert w.tip_rule == "score" and len(w.markers_xy) == 9
+    assert w.tip_xy.tolist() == [50.0, 170.0]
 
 
 def test_duplicates_count_once_and_too_few_markers_raise():

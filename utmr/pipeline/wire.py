@@ -10,16 +10,21 @@ path (side branches of the tree, usually false detections) are left out of the w
 ``Wire.order`` says which input markers were used. A wire that loops back onto itself is not
 supported.
 
-Tip choice (first rule that decides):
+Tip choice (first rule that decides; ``Wire.tip_rule`` names it):
 
-1. ``marker_size`` given and the two end markers differ in size by at least
-   :data:`SIZE_RATIO` (ratio): the larger end is the tip (the tip marker is the big one).
-2. ``marker_score`` given and the end scores differ by at least :data:`SCORE_MARGIN`: the
-   higher-scoring end is the tip.
-3. ``mask`` given and the ends' distances to the image border differ by at least
+1. "largest": ``marker_size`` given and the largest marker on the path is at least
+   :data:`SIZE_RATIO` times as large as every other one (the tip marker is the big one). It is
+   the tip. If it is not an end of the path but at most :data:`MAX_AHEAD_OF_TIP` markers from
+   one, the markers beyond it are taken for false detections ahead of the tip and left out;
+   farther inside the path this rule does not decide.
+2. "end_size": ``marker_size`` given and the two end markers differ in size by at least
+   :data:`SIZE_RATIO`: the larger end is the tip.
+3. "score": ``marker_score`` given and the end scores differ by at least
+   :data:`SCORE_MARGIN`: the higher-scoring end is the tip.
+4. "border": ``mask`` given and the ends' distances to the image border differ by at least
    :data:`BORDER_MARGIN_PX`: the end farther from the border is the tip (the wire enters the
    field of view across the border, so its trailing end is the one near it).
-4. Otherwise the upper end (smaller y; then smaller x) is the tip.
+5. "upper": otherwise the upper end (smaller y; then smaller x) is the tip.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 from scipy.interpolate import splev, splprep
 
 SIZE_RATIO = 1.2
+MAX_AHEAD_OF_TIP = 2
 SCORE_MARGIN = 0.1
 BORDER_MARGIN_PX = 1.0
 
@@ -40,8 +46,8 @@ class Wire:
 
     ``markers_xy`` (m, 2) the markers used, in order along the wire from the tip;
     ``order`` (m,) int their indices into the ``markers_xy`` given to :func:`fit_wire`;
-    ``tip_xy`` (2,) the tip marker; ``tip_rule`` which rule chose the tip ("size", "score",
-    "border" or "upper"); ``spline_xy`` (k, 2) spline samples from the tip,
+    ``tip_xy`` (2,) the tip marker; ``tip_rule`` which rule chose the tip ("largest",
+    "end_size", "score", "border" or "upper", see the module docstring); ``spline_xy`` (k, 2) spline samples from the tip,
     ``k = samples_per_gap * (m - 1) + 1``, sample ``i * samples_per_gap`` lying exactly on
     marker ``i``; ``arc_length_px`` (k,) length along the sampled spline from the tip in px.
     """
@@ -105,12 +111,25 @@ def _longest_tree_path(points: np.ndarray) -> np.ndarray:
     return np.array(path[::-1], dtype=np.intp)
 
 
+def _largest_is_tip(path: np.ndarray, size: np.ndarray) -> np.ndarray | None:
+    """``path`` cut at and starting from its dominant largest marker (rule 1), or None."""
+    sizes = size[path]
+    big = int(np.argmax(sizes))
+    others = np.delete(sizes, big)
+    if not sizes[big] >= SIZE_RATIO * others.max():
+        return None
+    before, after = big, len(path) - 1 - big
+    if min(before, after) > MAX_AHEAD_OF_TIP:
+        return None
+    return path[big:] if before <= after else path[: big + 1][::-1]
+
+
 def _tip_is_last(ends_xy, ends_size, ends_score, shape) -> tuple[bool, str]:
-    """Whether the tip is the second of the two end markers, and the rule that decided."""
+    """Whether the tip is the second of the two end markers, and the rule (2-5) that decided."""
     if ends_size is not None:
         small, large = sorted(float(v) for v in ends_size)
         if (small > 0 and large / small >= SIZE_RATIO) or (small <= 0 < large):
-            return bool(ends_size[1] > ends_size[0]), "size"
+            return bool(ends_size[1] > ends_size[0]), "end_size"
     if ends_score is not None and abs(float(ends_score[1] - ends_score[0])) >= SCORE_MARGIN:
         return bool(ends_score[1] > ends_score[0]), "score"
     if shape is not None:
@@ -134,9 +153,9 @@ def fit_wire(
 ) -> Wire:
     """Order ``markers_xy`` (m, 2) px along the wire, choose the tip and fit a spline.
 
-    ``mask`` (rows, cols) bool vessel mask, used only for its shape (tip rule 3);
-    ``marker_score`` / ``marker_size`` (m,) per-marker score and diameter in px (tip rules 1
-    and 2, see the module docstring). The spline is ``scipy.interpolate.splprep`` of degree
+    ``mask`` (rows, cols) bool vessel mask, used only for its shape (tip rule 4);
+    ``marker_score`` / ``marker_size`` (m,) per-marker score and diameter in px (tip rules
+    1-3, see the module docstring). The spline is ``scipy.interpolate.splprep`` of degree
     ``min(degree, m - 1)`` through the ordered markers (interpolating, ``s=0``) with
     chord-length parameters; each gap between markers is sampled ``samples_per_gap`` times at
     equal parameter steps. Repeated markers (within 1e-6 px) count once.
@@ -158,12 +177,17 @@ def fit_wire(
     path = path[np.concatenate([[True], step > 1e-6])]
     if len(path) < 2:
         raise ValueError("fewer than 2 markers")
-    size = None if marker_size is None else np.asarray(marker_size, np.float64)[path[[0, -1]]]
-    score = None if marker_score is None else np.asarray(marker_score, np.float64)[path[[0, -1]]]
-    shape = None if mask is None else np.shape(mask)
-    last, rule = _tip_is_last(pts[path[[0, -1]]], size, score, shape)
-    if last:
-        path = path[::-1]
+    size = None if marker_size is None else np.asarray(marker_size, np.float64).reshape(-1)
+    cut = None if size is None else _largest_is_tip(path, size)
+    if cut is not None:
+        path, rule = cut, "largest"
+    else:
+        ends = path[[0, -1]]
+        score = None if marker_score is None else np.asarray(marker_score, np.float64).reshape(-1)[ends]
+        shape = None if mask is None else np.shape(mask)
+        last, rule = _tip_is_last(pts[ends], None if size is None else size[ends], score, shape)
+        if last:
+            path = path[::-1]
     ordered = pts[path]
     m = len(ordered)
     chord = np.hypot(*np.diff(ordered, axis=0).T)
