@@ -75,6 +75,7 @@ def test_explicit_seed_wins_over_preset_seed_and_auto():
     assert preset.seed_source == "preset" and preset.mask is None
     assert "seed (5, 5)" in preset.reasons["mask"] and "frame" in preset.reasons["mask"]
     assert "mask" in preset.reasons["walls"] and "mask" in preset.reasons["tip"]
+    assert "vessel mask" in preset.reasons["blobs"] and len(preset.candidates) == 0
     explicit = chain.run(frame, seed_xy=(float(_centre_x(120)), 120.0))
     assert explicit.seed_source == "argument" and explicit.mask is not None
     assert explicit.mask[120, int(round(_centre_x(120)))]

@@ -107,3 +107,28 @@ def test_apply_mask_zero_and_mean_outside():
     assert np.array_equal(zero[mask], image[mask]) and not zero[~mask].any()
     mean = apply_mask(image, mask, outside="mean")
     assert np.all(mean[~mask] == round(image[mask].mean()))
+
+
+def test_closing_takes_in_a_notch_at_the_wall():
+    shape = np.zeros((60, 60), np.uint8)
+    cv2.rectangle(shape, (11, 11), (49, 49), 1, -1)
+    cv2.circle(shape, (30, 11), 3, 0, -1)
+    contour = cv2.dilate(shape, np.ones((3, 3), np.uint8)) - shape
+    contour *= 255
+    notched = flood_fill_mask(contour, (30, 30))
+    assert np.array_equal(notched, shape.astype(bool))
+    closed = flood_fill_mask(contour, (30, 30), close_px=9)
+    assert not notched[13, 28:33].any() and closed[13, 27:34].all()
+    assert (closed >= notched).all() and not closed[:11].any()
+
+
+def test_apply_mask_edge_fill_is_the_rim_median():
+    image = np.full((9, 9), 200, np.uint8)
+    image[2:7, 2:7] = 120
+    image[3:6, 3:6] = 180
+    mask = np.zeros((9, 9), bool)
+    mask[2:7, 2:7] = True
+    out = apply_mask(image, mask, outside="edge")
+    assert np.all(out[~mask] == 120) and np.array_equal(out[mask], image[mask])
+    with pytest.raises(ValueError, match="outside must be one of"):
+        apply_mask(image, mask, outside="nearest")

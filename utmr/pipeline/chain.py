@@ -11,7 +11,8 @@ Data flow::
     -> grouping -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
-through unmasked, and gives no mask). A stage that cannot run (no seed, too few markers, no
+through unmasked, and gives no mask; candidates are then searched in the whole frame). When the
+mask stage is on but finds no mask, no candidates are searched. A stage that cannot run (no seed, too few markers, no
 mask) records why in ``FrameResult.reasons`` and the stages after it that need its result say
 so too; the chain does not raise on a frame it can read.
 
@@ -36,6 +37,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
 from utmr.pipeline import grouping, markers, risk, tip_angle, walls, wire
@@ -72,6 +75,15 @@ class _MaskOut:
     seed_xy: tuple[float, float] | None
     seed_source: str | None
     bbox: tuple[int, int, int, int] | None
+
+
+@dataclass(frozen=True)
+class _WireOut:
+    """The wire (or ``None``) and the indices of the markers kept (the main chain): those on the
+    fitted wire first, from the tip, then the others."""
+
+    fitted: wire.Wire | None
+    selected: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -158,7 +170,7 @@ class Chain:
         step("blobs", ("second_pass", "mask"), None,
              lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
         step("grouping", ("templates", "blobs"), spacing, lambda: self._grouping(p, outs, spacing))
-        step("wire", ("grouping", "mask"), None, lambda: self._wire(p, outs))
+        step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
         step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
         step("risk", ("walls",), None, lambda: self._risk(p, outs))
@@ -217,7 +229,7 @@ class Chain:
                 seed, source = auto_seed(outs["filter"].value[0], contour if edge_map else None,
                                          threshold=s["auto_threshold"]), "auto"
             mask = flood_fill_mask(contour, seed, edge_map=edge_map, tolerance=s["tolerance"],
-                                   connectivity=s["connectivity"], holes=s["fill_holes"],
+                                   connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
                                    min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"])
         except ValueError as error:
             return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
@@ -278,6 +290,8 @@ class Chain:
             return _Out(markers.Candidates.empty(), OFF)
         if not p["templates"]["templates"]:
             return _Out(markers.Candidates.empty(), "no templates in the parameters")
+        if p.enabled("mask") and m.mask is None:
+            return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
         images, problems = self._template_images(p)
         if not images:
             return _Out(markers.Candidates.empty(), "; ".join(problems))
@@ -296,6 +310,8 @@ class Chain:
     def _blobs(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
         if not p.enabled("blobs"):
             return _Out(markers.Candidates.empty(), OFF)
+        if p.enabled("mask") and m.mask is None:
+            return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
         s = p["blobs"]
         lo, hi = s["threshold_range"]
         try:
@@ -303,10 +319,11 @@ class Chain:
                 image, min_threshold=lo, max_threshold=hi, threshold_step=s["threshold_step"],
                 min_area=s["area_range"][0], max_area=s["area_range"][1],
                 min_circularity=s["min_circularity"], min_convexity=s["min_convexity"],
-                min_inertia=s["min_inertia"], roi=m.bbox, mask=m.mask)
+                min_inertia=s["min_inertia"], roi=m.bbox, mask=m.mask, min_repeatability=s["min_repeatability"])
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))
-        return _Out(found)
+        keep = found.score >= s["min_score"]
+        return _Out(markers.Candidates(found.xy[keep], found.score[keep], found.source[keep], found.size_px[keep]))
 
     @staticmethod
     def _grouping(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
@@ -319,23 +336,31 @@ class Chain:
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod
-    def _wire(p: Params, outs: dict[str, _Out]) -> _Out:
-        if not p.enabled("wire"):
-            return _Out(None, OFF)
-        s = p["wire"]
+    def _wire(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
         found = outs["grouping"].value
+        everything = np.arange(len(found.xy))
+        if not p.enabled("wire"):
+            return _Out(_WireOut(None, everything), OFF)
+        s = p["wire"]
+        selected = everything
+        if s["max_gap_mm"] > 0 and len(found.xy) > 1:
+            selected = main_chain(found.xy, found.score,
+                                  max_gap_px=grouping.distance_mm_to_px(s["max_gap_mm"], spacing))
+        size = None if found.size_px is None else found.size_px[selected]
         try:
-            return _Out(wire.fit_wire(found.xy, mask=outs["mask"].value.mask, marker_score=found.score,
-                                      marker_size=found.size_px, samples_per_gap=s["samples_per_gap"],
-                                      degree=s["degree"]))
+            fitted = wire.fit_wire(found.xy[selected], mask=outs["mask"].value.mask,
+                                   marker_score=found.score[selected], marker_size=size,
+                                   samples_per_gap=s["samples_per_gap"], degree=s["degree"])
         except ValueError as error:
-            return _Out(None, str(error))
+            return _Out(_WireOut(None, selected), str(error))
+        on_path = selected[fitted.order]
+        return _Out(_WireOut(fitted, np.concatenate([on_path, np.setdiff1d(selected, on_path)])))
 
     @staticmethod
     def _walls(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
         if not p.enabled("walls"):
             return _Out(None, OFF)
-        mask, fitted = outs["mask"].value.mask, outs["wire"].value
+        mask, fitted = outs["mask"].value.mask, outs["wire"].value.fitted
         if mask is None:
             return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
@@ -355,7 +380,7 @@ class Chain:
     def _tip(p: Params, outs: dict[str, _Out]) -> _Out:
         if not p.enabled("tip"):
             return _Out(None, OFF)
-        mask, fitted = outs["mask"].value.mask, outs["wire"].value
+        mask, fitted = outs["mask"].value.mask, outs["wire"].value.fitted
         if mask is None:
             return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
@@ -388,7 +413,8 @@ class Chain:
                 timings: dict[str, float], cached: set[str]) -> FrameResult:
         m: _MaskOut = outs["mask"].value
         filtered, response = outs["filter"].value
-        fitted: wire.Wire | None = outs["wire"].value
+        fitted: wire.Wire | None = outs["wire"].value.fitted
+        selected: np.ndarray = outs["wire"].value.selected
         wall_out: _WallsOut | None = outs["walls"].value
         found = outs["grouping"].value
         angle = outs["tip"].value
@@ -430,12 +456,28 @@ class Chain:
         return FrameResult(
             frame_index=frame_index, params=p, spacing_mm=spacing, images=images,
             seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.mask, bbox=m.bbox,
-            template_candidates=template_c, blob_candidates=blob_c, markers=found, wire=fitted,
+            template_candidates=template_c, blob_candidates=blob_c, markers=found, wire_markers=selected,
+            wire=fitted,
             walls=None if wall_out is None else wall_out.walls,
             min_index=None if wall_out is None else wall_out.min_index,
             tip_angle=angle, risk_rgb=colors, filter_response=response,
             timings_ms=timings, reasons=reasons, cached=frozenset(cached),
         )
+
+
+def main_chain(xy: np.ndarray, score: np.ndarray, *, max_gap_px: float) -> np.ndarray:
+    """Indices of the markers in the largest group linked by gaps of at most ``max_gap_px``
+    (px; single linkage), in index order. Ties go to the group with the higher total score,
+    then to the one holding the lowest index."""
+    points = np.asarray(xy, np.float64).reshape(-1, 2)
+    if len(points) == 0:
+        return np.zeros(0, int)
+    gaps = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    _, labels = connected_components(csr_matrix(gaps <= max_gap_px), directed=False)
+    counts = np.bincount(labels)
+    totals = np.bincount(labels, weights=np.asarray(score, np.float64))
+    best = max(range(len(counts)), key=lambda g: (counts[g], totals[g], -int(np.flatnonzero(labels == g)[0])))
+    return np.flatnonzero(labels == best)
 
 
 def detect_scan(scan, params: Params, *, seed_xy=None, progress: Callable[[int, int], None] | None = None,

@@ -131,7 +131,9 @@ class FrameResult:
     ``bbox`` the mask's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
     candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
     ``template_candidates`` and ``blob_candidates`` are both kept; ``candidates`` is the two
-    together. ``walls`` holds the wall distance of each spline sample (px and mm) and
+    together. ``markers`` are all grouped markers; ``wire_markers`` the indices of those the
+    wire stage kept (the main chain, see ``wire.max_gap_mm``): those on the fitted wire first,
+    from the tip, then the rest. They are the detections (:meth:`to_frame_entry`). ``walls`` holds the wall distance of each spline sample (px and mm) and
     the wall point hit; ``min_index`` is the spline sample nearest the wall. ``risk_rgb`` is one
     RGB colour per spline segment (between consecutive samples). ``timings_ms`` gives each stage's time in this run (0 for a
     stage reused from the cache, listed in ``cached``), ``reasons`` why a stage did not run.
@@ -148,6 +150,7 @@ class FrameResult:
     template_candidates: Candidates
     blob_candidates: Candidates
     markers: Markers
+    wire_markers: np.ndarray
     wire: Wire | None
     walls: WallDistance | None
     min_index: int | None
@@ -202,14 +205,19 @@ class FrameResult:
             return None
         return self.walls.wall_xy[self.min_index]
 
+    @property
+    def detected_xy(self) -> np.ndarray:
+        """The detections: the markers the wire stage kept (``(k, 2)`` [x, y] px)."""
+        return self.markers.xy[self.wire_markers]
+
     def to_frame_entry(self) -> dict[str, Any]:
-        """The per-frame keys of a detections file: ``points`` (markers, ordered from the tip
-        when a wire was fitted), ``confidence`` (their scores), ``tip``, ``spline``,
+        """The per-frame keys of a detections file: ``points`` (:attr:`detected_xy`, those on
+        the wire first, from the tip), ``confidence`` (their scores), ``tip``, ``spline``,
         ``wall_distance_mm`` (per spline sample; ``None`` where no wall was hit),
         ``tip_angle_deg`` and ``seconds`` (the chain's time). Missing results are ``None``
         (lists: empty)."""
-        points = self.wire.markers_xy if self.wire is not None else self.markers.xy
-        confidence = self._ordered_scores()
+        points = self.detected_xy
+        confidence = self.markers.score[self.wire_markers]
         angle = None if self.tip_angle is None else float(self.tip_angle.angle_deg)
         return {
             "points": _xy_list(points),
@@ -220,10 +228,3 @@ class FrameResult:
             "tip_angle_deg": angle if angle is None or math.isfinite(angle) else None,
             "seconds": self.total_ms / 1000.0,
         }
-
-    def _ordered_scores(self) -> np.ndarray:
-        """Marker scores in the order of ``to_frame_entry()["points"]``."""
-        if self.wire is None or len(self.markers.xy) == 0:
-            return self.markers.score
-        d = np.hypot(*(self.wire.markers_xy[:, None, :] - self.markers.xy[None, :, :]).transpose(2, 0, 1))
-        return self.markers.score[np.argmin(d, axis=1)]

@@ -361,6 +361,9 @@ SCHEMA: tuple[Stage, ...] = (
                  "are filled (0 for an edge image)."),
                _p("connectivity", "choice", 4, choices=(4, 8),
                  help="Pixel connectivity of the fill (4 cannot leak through a diagonal edge)."),
+               _p("close_px", "int", 0, 0, 31, 1, unit="px",
+                 help="Close the filled region with a disc of this size (takes in marker voids "
+                 "that touch the wall); 0 = off."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",
@@ -369,8 +372,9 @@ SCHEMA: tuple[Stage, ...] = (
                  help="A fill covering more of the frame than this is reported as flooding."),
                _p("apply_to", "choice", "sliced", choices=("input", "sliced", "filtered"),
                  help="Image the mask is applied to for the masked image."),
-               _p("outside", "choice", "zero", choices=("zero", "mean"),
-                 help="Value outside the mask in the masked image: 0, or the mean inside."),
+               _p("outside", "choice", "zero", choices=("zero", "mean", "edge"),
+                 help="Value outside the mask in the masked image: 0, the mean inside, or the "
+                 "median along the mask's edge."),
            ]),
     _stage("second_pass", "Second pass",
            "Gray-level slicing and low-pass filtering again, on the masked image.",
@@ -405,6 +409,11 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Minimum convexity A / A(convex hull)."),
                _p("min_inertia", "float", 0.3, 0.0, 1.0, 0.01,
                  help="Minimum inertia ratio (1 = round, 0 = a line)."),
+               _p("min_repeatability", "int", 2, 1, 50, 1,
+                 help="A blob must be found at this many thresholds (a depth of about "
+                 "this x step gray levels)."),
+               _p("min_score", "float", 0.0, 0.0, 1.0, 0.01,
+                 help="Minimum void depth relative to its surroundings' level."),
            ]),
     _stage("grouping", "Grouping",
            "Candidates closer than a distance are one marker at their score-weighted centroid.",
@@ -415,11 +424,15 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Unit of the grouping distance."),
            ]),
     _stage("wire", "Wire",
-           "Orders the markers along the wire from the tip and fits a spline through them.",
+           "Keeps the markers of the main chain, orders them along the wire from the tip and fits "
+           "a spline through them.",
            [
                _p("samples_per_gap", "int", 10, 1, 100, 1,
                  help="Spline samples per gap between neighbouring markers."),
                _p("degree", "choice", 2, choices=(1, 2, 3), help="Spline degree."),
+               _p("max_gap_mm", "float", 0.0, 0.0, 200.0, 1.0, unit="mm",
+                 help="Markers are linked when closer than this; only the largest linked group "
+                 "is the wire (drops isolated false markers); 0 = keep all."),
            ]),
     _stage("walls", "Wall distance",
            "Distance from the wire to the vessel wall along sparse rays (or the exact EDT).",

@@ -18,6 +18,9 @@ import cv2
 import numpy as np
 
 
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
 class MaskError(ValueError):
     """The flood fill did not give a vessel mask; the message says why."""
 
@@ -49,14 +52,16 @@ def fill_holes(region: np.ndarray) -> np.ndarray:
 
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
-                    connectivity: int = 4, holes: bool = True, min_area_px: int = 1,
+                    connectivity: int = 4, close_px: int = 0, holes: bool = True, min_area_px: int = 1,
                     max_area_fraction: float = 1.0) -> np.ndarray:
     """The vessel mask (2-D bool) grown from ``seed_xy`` in a uint8 ``image``.
 
     ``edge_map``: ``image`` is a contour map (nonzero = contour) and the zero pixels connected
     to the seed are filled; else the pixels within ``tolerance`` gray levels of the seed's.
-    ``connectivity`` is 4 or 8; ``holes`` fills holes in the result. Raises :class:`MaskError`
-    (see the module docstring).
+    ``connectivity`` is 4 or 8. ``close_px`` > 0 closes the filled region with an elliptic
+    kernel of that size (px), which takes in notches where a marker void touches the wall;
+    ``holes`` then fills holes in the result. Raises :class:`MaskError` (see the module
+    docstring).
     """
     if image.dtype != np.uint8 or image.ndim != 2:
         raise ValueError(f"flood_fill_mask needs a 2-D uint8 image, got {image.dtype} {image.shape}")
@@ -76,6 +81,9 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
             f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) reaches all four frame borders: "
             "the seed is outside every closed contour, or the contour is open"
         )
+    if close_px > 1:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (int(close_px), int(close_px)))
+        region = cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel)
     mask = fill_holes(region) if holes else region.view(bool)
     area = int(np.count_nonzero(mask))
     if area < min_area_px:
@@ -92,8 +100,8 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
 
 def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold: int = 0) -> tuple[float, float]:
     """An automatic seed ``(x, y)`` px: the centre of the widest bright region, i.e. the pixel
-    farthest from any dark pixel and any contour pixel (5 x 5 approximation of the Euclidean
-    distance; the first such pixel in row order on ties).
+    farthest from any dark pixel and any contour pixel (city-block distance; the first such
+    pixel in row order on ties).
 
     Bright means above ``threshold`` gray levels in the uint8 ``image`` (0 = Otsu's threshold);
     ``contour`` (optional, same shape, nonzero = contour) removes contour pixels from the bright
@@ -106,8 +114,8 @@ def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold
     else:
         _, bright = cv2.threshold(image, int(threshold), 255, cv2.THRESH_BINARY)
     if contour is not None:
-        bright[contour != 0] = 0
-    distance = cv2.distanceTransform(bright, cv2.DIST_L2, 5)
+        bright = cv2.bitwise_and(bright, cv2.compare(contour, 0, cv2.CMP_EQ))
+    distance = cv2.distanceTransform(bright, cv2.DIST_L1, 3)
     _, peak, _, (col, row) = cv2.minMaxLoc(distance)
     if peak <= 0:
         raise MaskError("no bright pixel off the contour for an automatic seed "
@@ -115,16 +123,24 @@ def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold
     return float(col), float(row)
 
 
+OUTSIDE_FILLS = ("zero", "mean", "edge")
+
+
 def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") -> np.ndarray:
-    """``image`` inside ``mask``; outside it 0 (``outside="zero"``) or the mean gray level
-    inside the mask, rounded (``outside="mean"``). Returns a new uint8 array."""
-    m = mask.view(np.uint8) if mask.dtype == bool else mask
+    """``image`` inside ``mask``; outside it 0 (``outside="zero"``), the mean gray level inside
+    the mask (``"mean"``) or the median gray level of the mask's edge pixels, those with a
+    4-neighbour outside it (``"edge"``: the darker rim along the wall then does not stand out
+    as a dark crescent, while a void touching the wall still does). Returns a new uint8 array."""
+    m = mask.view(np.uint8) if mask.dtype == bool else (mask != 0).view(np.uint8)
     if outside == "zero":
         fill = 0
     elif outside == "mean":
         fill = int(round(cv2.mean(image, m)[0]))
+    elif outside == "edge":
+        rim = m > cv2.erode(m, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        fill = int(np.median(image[rim])) if rim.any() else 0
     else:
-        raise ValueError(f"outside must be 'zero' or 'mean', got {outside!r}")
+        raise ValueError(f"outside must be one of {', '.join(OUTSIDE_FILLS)}, got {outside!r}")
     out = np.full_like(image, fill)
     cv2.copyTo(image, m, out)
     return out
