@@ -350,3 +350,21 @@ def test_page_follows_the_session(qtbot, phantom, tmp_path, errors, monkeypatch)
     widget.choose_truth()
     assert asked[1] == str(folder)  # the folder of the file chosen first
     assert widget.truth.n_frames == truth.n_frames
+
+
+def test_run_chain_with_the_phantom_preset(qtbot, page, phantom):
+    from utmr.pipeline import detect_scan, load_preset
+    from utmr.resources import preset_path
+
+    scan, truth = phantom
+    params = load_preset(preset_path("phantom"))
+    page.set_params_provider(lambda: params)
+    with qtbot.waitSignal(page.runs_changed, timeout=30_000):
+        page.run_chain()
+    qtbot.waitUntil(lambda: not page.busy(), timeout=30_000)
+    expected = score_run(truth, detect_scan(scan, params))
+    assert page.scores[0].totals == expected.totals
+    assert page.scores[0].error == expected.error
+    assert _cell(page, 0, "recall\n%").data(Qt.UserRole) == pytest.approx(expected.totals.recall)
+    assert _cell(page, 0, "mean\n(mm)").text() == f"{expected.error.mean_mm:.2f}"
+    assert expected.totals.n_correct > 0
