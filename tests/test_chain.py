@@ -168,3 +168,25 @@ def test_frame_entry_and_result_fields():
     overlay = result.images["overlay"]
     assert overlay.shape == SHAPE + (3,) and result.images.is_made("overlay")
     json.dumps(entry)
+
+
+def test_kcl_preset_on_the_real_series_finds_markers_early_and_none_late(kcl_series):
+    from utmr.pipeline import load_preset
+    from utmr.resources import preset_path
+    from utmr.scan import read_scan
+
+    scan = read_scan(kcl_series)
+    chain = Chain(load_preset(preset_path("kcl")), cache=False)
+
+    def found(index):
+        result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm)
+        assert result.mask is not None, index
+        return result.detected_xy
+
+    early = found(0)
+    assert len(early) >= 2
+    # The two upper markers of the first frame, where they are seen (x, y px).
+    for xy in ((167.7, 152.3), (163.3, 173.0)):
+        assert np.hypot(*(early - xy).T).min() < 1.5
+    assert sum(len(found(i)) > 0 for i in range(18, 28)) >= 6
+    assert all(len(found(i)) == 0 for i in range(50, 100, 7))

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from utmr.pipeline.vessel_mask import MaskError, apply_mask, auto_seed, fill_holes, flood_fill_mask
+from utmr.pipeline.vessel_mask import MaskError, apply_mask, auto_seed, close_region, fill_holes, flood_fill_mask
 
 
 def _ring(shape=(80, 100), center=(50, 40), radius=20):
@@ -132,3 +132,13 @@ def test_apply_mask_edge_fill_is_the_rim_median():
     assert np.all(out[~mask] == 120) and np.array_equal(out[mask], image[mask])
     with pytest.raises(ValueError, match="outside must be one of"):
         apply_mask(image, mask, outside="nearest")
+
+
+@pytest.mark.parametrize("size", [3, 9, 15])
+def test_closing_on_the_bounding_box_equals_closing_the_whole_frame(size):
+    rng = np.random.default_rng(size)
+    region = np.zeros((70, 90), np.uint8)
+    region[0:40, 30:50] = 1
+    region[rng.integers(0, 70, 40), rng.integers(20, 60, 40)] = 1
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    assert np.array_equal(close_region(region, size), cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel))

@@ -51,6 +51,22 @@ def fill_holes(region: np.ndarray) -> np.ndarray:
     return out
 
 
+def close_region(region: np.ndarray, size: int) -> np.ndarray:
+    """Morphological closing of a 0/1 uint8 region with a ``size`` px ellipse, computed on the
+    region's bounding box grown by the kernel size: the same result as on the whole frame (with
+    OpenCV's default border, the frame's edge neither adds nor removes region), less work."""
+    x, y, w, h = cv2.boundingRect(region)
+    if w == 0:
+        return region
+    rows, cols = region.shape
+    x0, y0 = max(0, x - size), max(0, y - size)
+    x1, y1 = min(cols, x + w + size), min(rows, y + h + size)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    out = np.zeros_like(region)
+    out[y0:y1, x0:x1] = cv2.morphologyEx(region[y0:y1, x0:x1], cv2.MORPH_CLOSE, kernel)
+    return out
+
+
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
                     connectivity: int = 4, close_px: int = 0, holes: bool = True, min_area_px: int = 1,
                     max_area_fraction: float = 1.0) -> np.ndarray:
@@ -82,8 +98,7 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
             "the seed is outside every closed contour, or the contour is open"
         )
     if close_px > 1:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (int(close_px), int(close_px)))
-        region = cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel)
+        region = close_region(region, int(close_px))
     mask = fill_holes(region) if holes else region.view(bool)
     area = int(np.count_nonzero(mask))
     if area < min_area_px:
@@ -137,8 +152,10 @@ def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") ->
     elif outside == "mean":
         fill = int(round(cv2.mean(image, m)[0]))
     elif outside == "edge":
-        rim = m > cv2.erode(m, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        fill = int(np.median(image[rim])) if rim.any() else 0
+        x, y, w, h = cv2.boundingRect(m)
+        box = m[y:y + h, x:x + w]
+        rim = box > cv2.erode(box, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        fill = int(np.median(image[y:y + h, x:x + w][rim])) if rim.any() else 0
     else:
         raise ValueError(f"outside must be one of {', '.join(OUTSIDE_FILLS)}, got {outside!r}")
     out = np.full_like(image, fill)
