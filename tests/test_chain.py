@@ -190,3 +190,13 @@ def test_kcl_preset_on_the_real_series_finds_markers_early_and_none_late(kcl_ser
         assert np.hypot(*(early - xy).T).min() < 1.5
     assert sum(len(found(i)) > 0 for i in range(18, 28)) >= 6
     assert all(len(found(i)) == 0 for i in range(50, 100, 7))
+
+
+def test_values_with_equal_python_hashes_still_invalidate_the_cache():
+    # hash(-1) == hash(-2) in CPython; the cache must compare values, not hashes.
+    frame = tube_frame()
+    chain = Chain(Params.defaults().replace({"slicing.offset": -1}))
+    first = chain.run(frame)
+    second = chain.run(frame, params=chain.params.replace({"slicing.offset": -2}))
+    assert "slicing" not in second.cached
+    assert np.array_equal(second.images["sliced"].astype(int), first.images["sliced"].astype(int) - (frame > 1))

@@ -12,12 +12,13 @@ Data flow::
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
 through unmasked, and gives no mask; candidates are then searched in the whole frame). When the
-mask stage is on but finds no mask, no candidates are searched. A stage that cannot run (no seed, too few markers, no
-mask) records why in ``FrameResult.reasons`` and the stages after it that need its result say
-so too; the chain does not raise on a frame it can read.
+mask stage is on but finds no mask, no candidates are searched. A stage that cannot run (no
+seed, too few markers, no mask) records why in ``FrameResult.reasons`` and the stages after it
+that need its result say so too; the chain does not raise on a frame it can read.
 
 Caching: each stage's output is kept under a key made of its own parameters and the keys of the
-stage outputs it reads (the input frame's key is a checksum of its pixels), so when only a
+stage outputs it reads (the input frame's key is two checksums of its pixels, CRC-32 and
+Adler-32, and its shape), so when only a
 downstream parameter changes, the upstream outputs are reused as they are (the same array
 objects). Only the last output of each stage is kept. A :class:`Chain` is not thread-safe: use
 one per thread.
@@ -127,24 +128,24 @@ class Chain:
         image = np.ascontiguousarray(image)
         spacing = (float(spacing_mm[0]), float(spacing_mm[1]))
         seed_arg = None if seed_xy is None else (float(seed_xy[0]), float(seed_xy[1]))
-        input_key = (zlib.crc32(image), image.shape) if self.cache else None
-
-        outs: dict[str, _Out] = {}
-        keys: dict[str, Any] = {}
+        outs: dict[str, _Out] = {"input": _Out(image)}
+        keys: dict[str, Any] = {"input": (zlib.crc32(image), zlib.adler32(image), image.shape) if self.cache else None}
         timings: dict[str, float] = {}
         cached: set[str] = set()
 
         def step(name: str, inputs: tuple[str, ...], extra: Any, fn: Callable[[], _Out]) -> _Out:
             key = None
             if self.cache:
-                key = hash((name, p.stage_key(name), tuple(keys[i] for i in inputs), extra))
-                keys[name] = key
+                key = (name, p.stage_key(name), tuple(keys[i] for i in inputs), extra)
                 kept = self._outputs.get(name)
                 if kept is not None and kept[0] == key:
+                    # The kept key object goes downstream, so later comparisons stop at identity.
+                    keys[name] = kept[0]
                     outs[name] = kept[1]
                     timings[name] = 0.0
                     cached.add(name)
                     return kept[1]
+                keys[name] = key
             t0 = time.perf_counter()
             out = fn()
             timings[name] = (time.perf_counter() - t0) * 1000.0
@@ -153,9 +154,6 @@ class Chain:
             if self.cache:
                 self._outputs[name] = (key, out)
             return out
-
-        keys["input"] = hash(input_key)
-        outs["input"] = _Out(image)
 
         step("slicing", ("input",), None, lambda: self._slicing(p, image))
         step("filter", ("slicing",), None, lambda: self._filter(p, outs["slicing"].value))
