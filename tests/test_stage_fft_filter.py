@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from utmr.pipeline import fft_filter
-from utmr.pipeline.fft_filter import filter_spectrum, fft_gaussian_lowpass, log_magnitude_spectrum
+from utmr.pipeline.fft_filter import filter_spectrum, fft_gaussian_lowpass, log_magnitude_spectrum, lowpass_in_box
 
 
 def _image(shape, seed=0):
@@ -68,3 +68,24 @@ def test_log_magnitude_spectrum_peaks_at_the_centre_for_a_flat_image():
 def test_refuses_bad_sigmas():
     with pytest.raises(ValueError, match="sigmas must be positive"):
         fft_gaussian_lowpass(np.zeros((8, 8), np.uint8), sigma_x=0, sigma_y=1)
+
+
+@pytest.mark.parametrize("box", [(40, 30, 90, 200), (0, 0, 30, 30), (100, 150, 160, 240), (0, 0, 160, 240)])
+@pytest.mark.parametrize("fill", [0, 120])
+def test_lowpass_in_a_box_equals_the_whole_frame_within_one_level(box, fill):
+    image = np.full((240, 160), fill, np.uint8)
+    x0, y0, x1, y1 = box
+    image[y0:y1, x0:x1] = _image((y1 - y0, x1 - x0), seed=3)
+    full = fft_gaussian_lowpass(image, sigma_x=1.5, sigma_y=2.0, gain=1.2).astype(int)
+    part = lowpass_in_box(image, box, sigma_x=1.5, sigma_y=2.0, gain=1.2).astype(int)
+    assert np.abs(full - part).max() <= 1
+
+
+def test_packed_multiplier_matches_the_spectrum_of_the_periodic_kernel():
+    for shape in [(64, 64), (31, 47), (1, 10), (9, 1), (5, 4)]:
+        response = fft_filter._response(shape, 1.3, 2.1, 1.0) / (shape[0] * shape[1])
+        kernel = np.real(np.fft.ifft2(response)).astype(np.float32)
+        ccs = cv2.dft(kernel)
+        expected = cv2.mulSpectrums(np.ones_like(ccs), ccs, 0)
+        got = fft_filter._packed_multiplier(shape, 1.3, 2.1, 1.0)
+        assert np.allclose(got, expected, rtol=1e-4, atol=1e-5 * float(got.max())), shape

@@ -6,7 +6,8 @@
 Data flow::
 
     input -> slicing -> filter -> edges -> morphology -> mask (flood fill from the seed)
-    mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass
+    mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
+        low-pass only over the mask's bounding box: outside it the masked image is constant)
     second_pass -> templates (in the mask's bounding box), blobs (in the mask)
     -> grouping -> wire -> walls -> tip -> risk
 
@@ -44,7 +45,7 @@ from scipy.sparse.csgraph import connected_components
 from utmr.errors import UtmrError
 from utmr.pipeline import grouping, markers, risk, tip_angle, walls, wire
 from utmr.pipeline.edges import canny_edges
-from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum
+from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
 from utmr.pipeline.params import Params
 from utmr.pipeline.result import FrameResult, LazyImages, draw_candidates, draw_markers, spectrum_image
@@ -241,7 +242,9 @@ class Chain:
         s = p["second_pass"]
         out = gray_slice(m.masked, offset=s["offset"], boost_range=s["boost_range"], boost=s["boost"],
                          equalize=s["equalize"], mask=None if m.mask is None else m.mask.view(np.uint8))
-        if s["filter"]:
+        if s["filter"] and m.bbox is not None:
+            out = lowpass_in_box(out, m.bbox, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
+        elif s["filter"]:
             out = fft_gaussian_lowpass(out, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
         return _Out(out)
 

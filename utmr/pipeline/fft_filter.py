@@ -42,16 +42,25 @@ def _response(shape: tuple[int, int], sigma_x: float, sigma_y: float, gain: floa
     return response
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)
 def _packed_multiplier(shape: tuple[int, int], sigma_x: float, sigma_y: float, gain: float) -> np.ndarray:
-    response = _response(shape, sigma_x, sigma_y, gain) / (shape[0] * shape[1])
-    kernel = np.real(np.fft.ifft2(response)).astype(np.float32)
-    packed_response = cv2.dft(kernel)
-    # Multiplying a packed spectrum by a real, even response scales each Re and Im slot by the
-    # response at that slot's frequency; applying the response to an all-ones packed spectrum
-    # gives exactly that per-slot factor.
-    multiplier = cv2.mulSpectrums(np.ones_like(packed_response), packed_response, 0)
-    multiplier = np.ascontiguousarray(multiplier, dtype=np.float32)
+    """The response laid out like OpenCV's packed real spectrum (CCS) of a ``shape`` image, with
+    ``1 / (rows * cols)`` folded in. In CCS, column 0 (and column ``cols - 1`` for even
+    ``cols``) holds the packed 1-D spectrum of a column: row 0 is frequency 0, rows ``2j - 1``
+    and ``2j`` are the real and imaginary parts at row frequency ``j``. The other columns hold
+    (real, imaginary) pairs, columns ``2k - 1`` and ``2k`` at column frequency ``k``, for every
+    row frequency. The Gaussian is real and even, so both parts get the same factor."""
+    rows, cols = shape
+    hy = np.exp(-2.0 * np.pi**2 * (sigma_y * np.fft.fftfreq(rows)) ** 2)
+    hx = np.exp(-2.0 * np.pi**2 * (sigma_x * np.fft.fftfreq(cols)) ** 2)
+    packed_rows = hy[(np.arange(rows) + 1) // 2]
+    pairs = (cols - 1) // 2
+    multiplier = np.empty(shape, dtype=np.float64)
+    multiplier[:, 0] = packed_rows * hx[0]
+    multiplier[:, 1:1 + 2 * pairs] = hy[:, None] * hx[(np.arange(1, 1 + 2 * pairs) + 1) // 2][None, :]
+    if cols % 2 == 0 and cols > 1:
+        multiplier[:, cols - 1] = packed_rows * hx[cols // 2]
+    multiplier = (multiplier * (gain / (rows * cols))).astype(np.float32)
     multiplier.setflags(write=False)
     return multiplier
 
@@ -73,6 +82,39 @@ def _shifted_response(shape: tuple[int, int], sigma_x: float, sigma_y: float, ga
 def log_magnitude_spectrum(image: np.ndarray) -> np.ndarray:
     """``log(1 + |FFT(image)|)`` of a 2-D image, zero frequency at the centre (float64)."""
     return np.fft.fftshift(np.log1p(np.abs(np.fft.fft2(np.asarray(image, dtype=np.float64)))))
+
+
+def _grown(lo: int, hi: int, size: int) -> tuple[int, int]:
+    """``lo .. hi`` grown to an efficient DFT length (few distinct lengths, so the cached
+    responses are reused from frame to frame), or the whole ``0 .. size`` if it reaches a
+    border (so the wrap-around is the whole frame's)."""
+    if lo <= 0 or hi >= size:
+        return 0, size
+    length = cv2.getOptimalDFTSize(hi - lo)
+    if length >= size:
+        return 0, size
+    hi = min(size, lo + length)
+    return hi - length, hi
+
+
+def lowpass_in_box(image: np.ndarray, box: tuple[int, int, int, int], *, sigma_x: float, sigma_y: float,
+                   gain: float = 1.0) -> np.ndarray:
+    """:func:`fft_gaussian_lowpass` of a uint8 ``image`` that is constant outside ``box``
+    ``(x0, y0, x1, y1)`` (ends excluded; e.g. a masked image): only the box grown by
+    ``4 * sigma + 1`` px is transformed, and outside that the result is the constant times
+    ``gain``. Along an axis where the grown box reaches the frame's border the whole axis is
+    transformed. Equal to filtering the whole frame to within one gray level."""
+    rows, cols = image.shape
+    mx, my = int(np.ceil(4.0 * sigma_x)) + 1, int(np.ceil(4.0 * sigma_y)) + 1
+    x0, x1 = _grown(box[0] - mx, box[2] + mx, cols)
+    y0, y1 = _grown(box[1] - my, box[3] + my, rows)
+    if x0 == 0 and y0 == 0 and x1 == cols and y1 == rows:
+        return fft_gaussian_lowpass(image, sigma_x=sigma_x, sigma_y=sigma_y, gain=gain)
+    constant = image[0, 0] if y0 > 0 or x0 > 0 else image[-1, -1]
+    out = np.full(image.shape, np.uint8(min(255, int(np.floor(float(constant) * gain + 0.5)))), np.uint8)
+    if x1 > x0 and y1 > y0:
+        out[y0:y1, x0:x1] = fft_gaussian_lowpass(image[y0:y1, x0:x1], sigma_x=sigma_x, sigma_y=sigma_y, gain=gain)
+    return out
 
 
 def fft_gaussian_lowpass(image: np.ndarray, *, sigma_x: float, sigma_y: float, gain: float = 1.0) -> np.ndarray:

@@ -7,6 +7,8 @@ levels inside ``boost_range``. Every step saturates at 0 and 255 (no wrap-around
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -45,12 +47,19 @@ def equalization_lut(counts: np.ndarray) -> np.ndarray:
 def slicing_lut(*, offset: int = 0, boost_range: tuple[int, int] = (0, 255), boost: int = 0) -> np.ndarray:
     """The slicing table (``(256,)`` uint8): ``v + offset``, plus ``boost`` when the input level
     ``v`` lies in ``boost_range`` (inclusive), saturated to 0..255. Offsets and boosts are in
-    gray levels and may be negative."""
+    gray levels and may be negative. Cached; read-only."""
+    return _slicing_lut(int(offset), (int(boost_range[0]), int(boost_range[1])), int(boost))
+
+
+@functools.lru_cache(maxsize=64)
+def _slicing_lut(offset: int, boost_range: tuple[int, int], boost: int) -> np.ndarray:
     lo, hi = boost_range
     out = _LEVELS + int(offset)
     inside = (_LEVELS >= lo) & (_LEVELS <= hi)
     out = out + np.where(inside, int(boost), 0)
-    return np.clip(out, 0, 255).astype(np.uint8)
+    lut = np.clip(out, 0, 255).astype(np.uint8)
+    lut.setflags(write=False)
+    return lut
 
 
 def gray_slice(image: np.ndarray, *, offset: int = 0, boost_range: tuple[int, int] = (0, 255),
