@@ -126,6 +126,14 @@ def test_load_refuses_bad_presets_naming_file_and_field(tmp_path, change, messag
         load_preset(path)
 
 
+def test_load_refuses_a_template_of_another_size(tmp_path):
+    save_template(tmp_path / "t.png", np.zeros((9, 9), np.uint8))
+    doc = _doc()
+    doc["stages"]["templates"]["templates"] = [{"path": "t.png", "center": None, "size": 7}]
+    with pytest.raises(PresetError, match="p.json: stages.templates.templates\\[0\\].size: 7 but .*t.png is 9 x 9 px"):
+        load_preset(_write(tmp_path / "p.json", doc))
+
+
 def test_load_refuses_non_json_and_missing_files(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json", encoding="utf-8")

@@ -252,8 +252,8 @@ def _validate_stages(stages: Any, source: str, base_dir: Path | None) -> dict[st
 
 def load_preset(path: str | os.PathLike, *, check_templates: bool = True) -> Params:
     """Read and validate a preset file. Template paths are resolved against the preset's folder
-    and, with ``check_templates``, each must be a readable image. Raises :class:`PresetError`
-    naming the file and the field."""
+    and, with ``check_templates``, each must be a readable image of its ``size``. Raises
+    :class:`PresetError` naming the file and the field."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -272,10 +272,14 @@ def load_preset(path: str | os.PathLike, *, check_templates: bool = True) -> Par
                 if param.kind != "templates":
                     continue
                 for i, ref in enumerate(params[stage.name][param.name]):
+                    where = f"{p}: stages.{stage.name}.{param.name}[{i}]"
                     try:
-                        load_template(ref.path)
+                        image = load_template(ref.path)
                     except UtmrError as error:
-                        raise PresetError(f"{p}: stages.{stage.name}.{param.name}[{i}].path: {error}") from None
+                        raise PresetError(f"{where}.path: {error}") from None
+                    if image.shape != (ref.size, ref.size):
+                        raise PresetError(f"{where}.size: {ref.size} but {ref.path} is "
+                                          f"{image.shape[1]} x {image.shape[0]} px")
     return params
 
 
