@@ -23,6 +23,7 @@ def test_demo_writes_a_series_and_truth_that_read_back(tmp_path, capsys):
     scan = read_scan(out)
     truth = load_points(out / "truth.json")
     check_matches_scan(truth, scan)
+    assert truth.scan == scan.name
     expected = generate_phantom("good_contrast", seed=2, n_frames=3)
     assert np.array_equal(scan.raw, expected.frames)
     assert truth.kind == "truth" and truth.extra["phantom_seed"] == 2

@@ -144,20 +144,71 @@ def test_truth_lists_only_visible_markers_and_records_the_rest(pair):
     assert max(indices) > phantom.config.short_marker_count  # and markers past the five short ones
 
 
-def test_static_artefacts_are_dark_but_not_markers(pair):
+ON_WALL = ("ostium_bubble", "wall_bubble", "calcification")
+
+
+@pytest.fixture(scope="module")
+def artefact_drops(pairs):
+    """Per scenario: (signal the static artefacts remove in frame 0, the frame without them)."""
+    out = {}
+    for name, (phantom, _) in pairs.items():
+        clean = generate_phantom(phantom.config.with_changes(artefact_kinds=())).rescaled()[0]
+        out[name] = (clean - phantom.rescaled()[0], clean)
+    return out
+
+
+def test_static_artefacts_sit_on_the_wall_or_outside_the_lumen(pair, artefact_drops):
+    """Each artefact darkens the frame where it is; those on the wall straddle the lumen's edge,
+    the others lie outside; all but bubbles in the filling notch the lumen's edge (a lumen pixel
+    loses more than 20 % of its signal)."""
     phantom, _ = pair
-    assert len(phantom.artefacts_xy) == phantom.config.n_static_artefacts
-    bubble_free = generate_phantom(phantom.config.with_changes(n_static_artefacts=0), n_frames=1)
-    drop = bubble_free.rescaled()[0] - phantom.rescaled()[0]
-    in_lumen = [(x, y) for x, y in phantom.artefacts_xy if phantom.lumen_mask[int(round(y)), int(round(x))]]
-    assert in_lumen
-    for x, y in in_lumen:
-        ix, iy = int(round(x)), int(round(y))
-        assert drop[iy - 2:iy + 3, ix - 2:ix + 3].max() > 4 * phantom.config.noise_sigma
+    config = phantom.config
+    assert phantom.artefact_kinds == config.artefact_kinds
+    assert len(phantom.artefacts_xy) == len(phantom.artefact_reach_mm) == len(config.artefact_kinds)
+    drop, clean = artefact_drops[config.scenario]
+    rows, cols = phantom.frames.shape[1:]
+    yy, xx = np.mgrid[:rows, :cols]
+    sy, sx = phantom.pixel_spacing_mm
+    for kind, (x, y), reach in zip(phantom.artefact_kinds, phantom.artefacts_xy, phantom.artefact_reach_mm):
+        near = np.hypot((xx - x) * sx, (yy - y) * sy) <= reach + 1.0
+        assert drop[near].max() > 4 * config.noise_sigma, kind
+        if kind in ON_WALL:
+            assert phantom.lumen_mask[near].any() and not phantom.lumen_mask[near].all(), kind
+        else:
+            assert not phantom.lumen_mask[int(round(y)), int(round(x))], kind
+        if kind != "filling_bubble":
+            edge = near & phantom.lumen_mask
+            assert (drop[edge] / clean[edge]).max() > 0.2, kind
+    assert drop[~phantom.lumen_mask].max() > 4 * config.noise_sigma  # dark outside the lumen too
+
+
+def test_no_visible_marker_lies_in_an_artefact_but_some_pass_close(pair, artefact_drops):
+    phantom, _ = pair
+    drop, clean = artefact_drops[phantom.config.scenario]
+    dark = (drop > 0.2 * np.maximum(clean, 1.0)) & (drop > 3 * phantom.config.noise_sigma)
+    sy, sx = phantom.pixel_spacing_mm
+    closest = np.full(len(phantom.artefacts_xy), np.inf)
     for truth in phantom.truth:
-        for x, y in phantom.artefacts_xy:
-            if len(truth.markers_xy):
-                assert np.hypot(*(truth.markers_xy - [x, y]).T).min() > 4
+        for x, y in truth.markers_xy:
+            ix, iy = int(round(x)), int(round(y))
+            assert not dark[iy - 1:iy + 2, ix - 1:ix + 2].any()
+        points = all_marker_points(truth)
+        d = np.hypot((points[:, None, 0] - phantom.artefacts_xy[None, :, 0]) * sx,
+                     (points[:, None, 1] - phantom.artefacts_xy[None, :, 1]) * sy)
+        closest = np.minimum(closest, d.min(axis=0))
+    on_wall = np.array([k != "filling_bubble" for k in phantom.artefact_kinds])
+    assert np.any(closest[on_wall] < phantom.artefact_reach_mm[on_wall] + 8.0)  # markers pass close by
+
+
+def test_artefacts_are_deterministic_and_depend_on_the_seed():
+    a = generate_phantom("good_contrast", seed=3, n_frames=2)
+    b = generate_phantom("good_contrast", seed=3, n_frames=2)
+    c = generate_phantom("good_contrast", seed=4, n_frames=2)
+    assert np.array_equal(a.artefacts_xy, b.artefacts_xy) and a.artefact_kinds == b.artefact_kinds
+    assert not np.allclose(a.artefacts_xy, c.artefacts_xy)
+    doc = a.truth_points()
+    assert doc.extra["artefact_kinds"] == list(a.artefact_kinds)
+    assert np.allclose(doc.extra["artefacts"], a.artefacts_xy, atol=1e-3)
 
 
 def test_wall_distances_agree_with_the_lumen_mask(pair):
@@ -325,7 +376,7 @@ def test_stationary_wire_without_noise_gives_identical_frames():
 
 
 def test_a_moving_wire_ghosts_only_with_ghosting_on():
-    config = SCENARIOS["good_contrast"].with_changes(noise_sigma=0.0, n_static_artefacts=0, n_frames=12)
+    config = SCENARIOS["good_contrast"].with_changes(noise_sigma=0.0, artefact_kinds=(), n_frames=12)
 
     def far_change(cfg):
         phantom = generate_phantom(cfg)
@@ -394,6 +445,8 @@ def test_write_phantom_dicom_headers_and_truth(tmp_path):
     assert scan.header["model"] == "synthetic phantom"
     truth = load_points(out / "truth.json")
     check_matches_scan(truth, scan)
+    assert truth.scan == scan.name == "series:good_contrast"  # utmr compare sees one scan
+    assert phantom.truth_points().scan == phantom.to_scan().name
     for frame, expected in zip(truth.frames, phantom.truth):
         assert np.allclose(frame.points, expected.markers_xy, atol=1e-4)
         assert {"hidden", "tip", "wall_distance_mm", "spline"} <= set(frame.extra)

@@ -19,6 +19,7 @@ from utmr.errors import UtmrError
 SEQUENCES = ("GR", "SE")
 BACKGROUNDS = ("dark", "bright")
 MOTIONS = ("push_retract", "stationary")
+ARTEFACT_KINDS = ("ostium_bubble", "wall_bubble", "calcification", "clip", "filling_bubble")
 
 
 @dataclass(frozen=True)
@@ -88,10 +89,13 @@ class PhantomConfig:
     ghosting: bool = True
     ghost_segments: int = 4  # interleaved k-space segments acquired one after the other
 
-    # static dark artefacts that are not markers (air bubbles)
-    n_static_artefacts: int = 4
-    artefact_radius_mm: float = 1.5
-    artefact_susceptibility_ppm: float = 9.4  # air against water
+    # static dark artefacts that are not markers (see utmr.phantom.artefacts), one per entry
+    artefact_kinds: tuple[str, ...] = ("ostium_bubble", "wall_bubble", "wall_bubble", "calcification", "clip")
+    bubble_radius_mm: tuple[float, float] = (1.2, 2.0)  # range of the air pockets' sphere radii
+    air_susceptibility_ppm: float = 9.4  # air against water
+    calcification_susceptibility_ppm: float = -2.0  # calcium deposit against water (diamagnetic)
+    clip_radius_mm: float = 1.2  # equivalent sphere of a steel fragment outside the vessel
+    clip_susceptibility_ppm: float = 3000.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -118,7 +122,11 @@ class PhantomConfig:
             ("long_marker_spacing_mm", self.long_marker_spacing_mm > 0, "must be positive"),
             ("motion", self.motion in MOTIONS, f"must be one of {MOTIONS}"),
             ("ghost_segments", self.ghost_segments >= 1, "must be >= 1"),
-            ("n_static_artefacts", self.n_static_artefacts >= 0, "must be >= 0"),
+            ("artefact_kinds", all(k in ARTEFACT_KINDS for k in self.artefact_kinds),
+             f"must hold only {', '.join(ARTEFACT_KINDS)}"),
+            ("bubble_radius_mm", len(self.bubble_radius_mm) == 2 and 0 < self.bubble_radius_mm[0] <= self.bubble_radius_mm[1],
+             "must be a (low, high) pair of positive radii"),
+            ("clip_radius_mm", self.clip_radius_mm > 0, "must be positive"),
         )
         for name, ok, rule in checks:
             if not ok:
@@ -174,6 +182,8 @@ SCENARIOS: dict[str, PhantomConfig] = {
         ghosting=False,
         wire_sway_mm=0.4,
         visibility_cnr=3.5,
+        artefact_kinds=("ostium_bubble", "wall_bubble", "calcification", "clip", "filling_bubble",
+                        "filling_bubble"),
     ),
 }
 

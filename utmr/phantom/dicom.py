@@ -68,7 +68,7 @@ def _datasets(phantom: Phantom):
         ds.ManufacturerModelName = "synthetic phantom"
         ds.InstitutionName = "utmr"
         ds.StudyDescription = "utmr synthetic guidewire phantom"
-        ds.SeriesDescription = c.scenario
+        ds.SeriesDescription = phantom.series_description
         ds.ProtocolName = c.scenario
         ds.PatientName = "UTMR^PHANTOM"
         ds.PatientID = f"utmr-phantom-{c.seed}"
@@ -128,8 +128,17 @@ def _datasets(phantom: Phantom):
         yield phantom.sources[i], ds
 
 
+def scan_name(phantom: Phantom, out_dir: str | Path) -> str:
+    """The name :func:`utmr.scan.read_scan` gives the series written to ``out_dir``:
+    ``"<folder name>:<SeriesDescription>"``."""
+    return f"{Path(out_dir).name}:{phantom.series_description}"
+
+
 def write_phantom(phantom: Phantom, out_dir: str | Path, *, force: bool = False) -> Path:
     """Write ``phantom`` to ``out_dir`` as ``IM_0001``... and ``truth.json``; returns the folder.
+
+    The truth's ``scan`` is :func:`scan_name`, the name the series gets when read back from
+    ``out_dir`` (so ``utmr compare`` sees that truth and detections are for one scan).
 
     All or nothing: the folder is built under a temporary name and renamed into place. A
     non-empty ``out_dir`` is refused (:class:`utmr.errors.UtmrError`) unless ``force``.
@@ -142,5 +151,5 @@ def write_phantom(phantom: Phantom, out_dir: str | Path, *, force: bool = False)
             buffer = io.BytesIO()
             ds.save_as(buffer, enforce_file_format=True)
             atomic_write_bytes(tmp / name, buffer.getvalue())
-        save_points(phantom.truth_points(), tmp / TRUTH_NAME)
+        save_points(phantom.truth_points(scan_name=scan_name(phantom, target)), tmp / TRUTH_NAME)
     return target

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import map_coordinates, maximum_filter
-from scipy.spatial import cKDTree
 
 from utmr.phantom.acquisition import KSpaceSampler, rician_magnitude, to_stored
-from utmr.phantom.anatomy import Anatomy, build_anatomy, hr_grid_mm
+from utmr.phantom.anatomy import Anatomy, build_anatomy
+from utmr.phantom.artefacts import Artefact, place_artefacts
 from utmr.phantom.config import PhantomConfig, resolve_config
 from utmr.phantom.voids import VoidKernel, apply_spheres, build_kernel
 from utmr.phantom.wire import WireMotion, WireTrack, build_motion, build_track, marker_offsets_mm
@@ -55,7 +55,9 @@ class Phantom:
     truth: tuple[FrameTruth, ...]
     seed_xy: np.ndarray  # (2,) a point inside the aorta, the same in every frame
     lumen_mask: np.ndarray  # (rows, cols) bool: lumen at native pixel centres
-    artefacts_xy: np.ndarray  # (a, 2) static dark artefacts (air bubbles) that are not markers
+    artefacts_xy: np.ndarray  # (a, 2) centres of the static dark artefacts that are not markers
+    artefact_kinds: tuple[str, ...]  # (a,) kind of each (utmr.phantom.artefacts)
+    artefact_reach_mm: np.ndarray  # (a,) centre to the farthest edge of each artefact's dark void, in-plane
     window: tuple[float, float] = field(default=(0.0, 1.0))  # (center, width) in rescaled units
 
     @property
@@ -64,8 +66,13 @@ class Phantom:
 
     @property
     def name(self) -> str:
-        """Identifier used as the ``scan`` of the truth file and as the scan's name."""
+        """The name of :meth:`to_scan` and the ``scan`` of :meth:`truth_points` by default."""
         return f"phantom-{self.config.scenario}-seed{self.config.seed}"
+
+    @property
+    def series_description(self) -> str:
+        """DICOM ``SeriesDescription`` of the written series: the scenario's name."""
+        return self.config.scenario
 
     @property
     def sources(self) -> list[str]:
@@ -126,14 +133,16 @@ class Phantom:
             geometry=[FrameGeometry(p, o) for p, o in self.geometry()],
         )
 
-    def truth_points(self):
-        """The truth as a :class:`utmr.points.PointsFile` (kind ``"truth"``).
+    def truth_points(self, scan_name: str | None = None):
+        """The truth as a :class:`utmr.points.PointsFile` (kind ``"truth"``) for the scan called
+        ``scan_name`` (default :attr:`name`, the name of :meth:`to_scan`).
 
         Per frame, ``points`` are the visible markers (from the tip); ``extra`` holds
         ``marker_index``, ``hidden`` (points), ``hidden_index``, ``hidden_reason``, ``tip``,
         ``tip_wall_distance_mm``, ``wall_distance_mm`` (per visible marker), ``depth_mm`` and
         ``spline`` (the wire centreline from the tip). Top-level ``extra``: ``seed`` (a point in
-        the aorta), ``scenario``, ``phantom_seed``, ``artefacts`` and ``generator``.
+        the aorta), ``scenario``, ``phantom_seed``, ``artefacts`` (centres), ``artefact_kinds``,
+        ``artefact_reach_mm`` and ``generator``.
         """
         from utmr.points import FramePoints, PointsFile
 
@@ -157,7 +166,7 @@ class Phantom:
         rows, cols = self.frames.shape[1:]
         return PointsFile(
             kind="truth",
-            scan=self.name,
+            scan=self.name if scan_name is None else scan_name,
             image_size=(int(cols), int(rows)),
             pixel_spacing_mm=(float(self.pixel_spacing_mm[0]), float(self.pixel_spacing_mm[1])),
             frames=frames,
@@ -166,6 +175,8 @@ class Phantom:
                 "scenario": self.config.scenario,
                 "phantom_seed": int(self.config.seed),
                 "artefacts": r(self.artefacts_xy),
+                "artefact_kinds": list(self.artefact_kinds),
+                "artefact_reach_mm": r(self.artefact_reach_mm, 3),
                 "generator": "utmr.phantom",
             },
         )
@@ -201,24 +212,37 @@ class _Scene:
 
         static = self.anatomy.signal_hr.astype(np.complex64)
         self.seed_xy = self._seed_point()
-        self.artefacts_mm, artefact_depth = self._place_artefacts(rng_artefacts)
-        if len(self.artefacts_mm):
-            bubble = build_kernel(config, config.artefact_radius_mm, config.artefact_susceptibility_ppm)
-            apply_spheres(static, bubble, self.to_hr(self.artefacts_mm), artefact_depth - config.slice_offset_mm)
+        self.artefacts: list[Artefact] = place_artefacts(config, self.anatomy, self._travelled_track_mm(),
+                                                         self.seed_xy * self.mm_per_px, rng_artefacts)
+        for artefact in self.artefacts:
+            kernel = build_kernel(config, artefact.radius_mm, artefact.susceptibility_ppm)
+            apply_spheres(static, kernel, self.to_hr(artefact.centres_mm), artefact.depths_mm - config.slice_offset_mm)
         self.static_hr = static
         self.static_kspace = self.sampler.kspace(static)
         self.static_native = np.abs(self.sampler.image(self.static_kspace)).astype(np.float32)
 
     # coordinates ---------------------------------------------------------------------------
-    def to_px(self, xy_mm: np.ndarray) -> np.ndarray:
+    @property
+    def mm_per_px(self) -> np.ndarray:
+        """``[col spacing, row spacing]``: multiplies ``[x, y]`` px into mm."""
         sy, sx = self.config.pixel_spacing_mm
-        return np.asarray(xy_mm, dtype=float).reshape(-1, 2) / np.array([sx, sy])
+        return np.array([sx, sy])
+
+    def to_px(self, xy_mm: np.ndarray) -> np.ndarray:
+        return np.asarray(xy_mm, dtype=float).reshape(-1, 2) / self.mm_per_px
 
     def to_hr(self, xy_mm: np.ndarray) -> np.ndarray:
         f = self.config.oversampling
         return (self.to_px(xy_mm) + 0.5) * f - 0.5
 
     # placement -----------------------------------------------------------------------------
+    def _travelled_track_mm(self) -> np.ndarray:
+        """In-plane points (mm, 0.5 mm apart, no sway) of the track the markers cover while recorded."""
+        times = np.linspace(0.0, self.config.n_frames * self.config.frame_interval_s, 200)
+        reach = float(np.max(self.motion.tip_arc_mm(times)))
+        xy, _ = self.track.positions(np.arange(0.0, reach + 0.5, 0.5), 0.0, 0.0)
+        return xy
+
     def _seed_point(self) -> np.ndarray:
         """On the aorta's centreline, above the highest point the tip reaches."""
         times = np.arange(self.config.n_frames) * self.config.frame_interval_s
@@ -229,50 +253,6 @@ class _Scene:
         aorta = self.anatomy.vessels.tube("aorta").xy
         x = float(np.interp(y, aorta[:, 1], aorta[:, 0]))
         return self.to_px([[x, y]])[0]
-
-    def _place_artefacts(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Air bubbles: stuck near the lumen wall and, with a bright filling, in it too."""
-        c = self.config
-        n = c.n_static_artefacts
-        if n == 0:
-            return np.zeros((0, 2)), np.zeros(0)
-        x, y = hr_grid_mm(c)
-        step = c.oversampling * 2
-        gx, gy = np.meshgrid(x[0, ::step], y[::step, 0])
-        candidates = np.stack([gx.ravel(), gy.ravel()], axis=1)
-        q, depth, _ = self.anatomy.vessels.evaluate(candidates[:, 0], candidates[:, 1])
-        height, width = c.field_of_view_mm
-        wire_xy, _ = self.track.positions(self.track.arc, 0.0, 0.0)
-        wire_distance, _ = cKDTree(wire_xy).query(candidates)
-        seed_mm = self.seed_xy * np.array([c.pixel_spacing_mm[1], c.pixel_spacing_mm[0]])
-        ok = ((candidates[:, 1] > 0.05 * height) & (candidates[:, 1] < 0.95 * height)
-              & (candidates[:, 0] > 0.05 * width) & (candidates[:, 0] < 0.95 * width)
-              & (wire_distance > 6.0 + c.artefact_radius_mm)
-              & (np.hypot(*(candidates - seed_mm).T) > 12.0))
-        r = c.artefact_radius_mm
-        in_lumen = ok & (q > r + 0.5) & (q < r + 4.0) & (depth > r + 1.0)
-        in_filling = ok & (q < -c.wall_thickness_mm - 4.0) & (q > -25.0)
-        n_filling = n // 2 if c.background == "bright" else 0
-        chosen, depths = [], []
-        for pool, count in ((in_lumen, n - n_filling), (in_filling, n_filling)):
-            index = np.flatnonzero(pool)
-            if index.size == 0 or count == 0:
-                continue
-            pick = []
-            for candidate in rng.permutation(index):
-                placed = [candidates[j] for j in pick] + [p for group in chosen for p in group]
-                if all(np.hypot(*(candidates[candidate] - p)) > 10.0 for p in placed):
-                    pick.append(candidate)
-                if len(pick) == count:
-                    break
-            pick = np.asarray(pick, dtype=int)
-            chosen.append(candidates[pick])
-            room = np.where(q[pick] > 0, depth[pick] - r, c.slice_thickness_mm)  # stay inside the lumen
-            limit = np.minimum(room, c.slice_thickness_mm / 4.0)
-            depths.append(c.slice_offset_mm + rng.uniform(-1.0, 1.0, size=len(pick)) * limit)
-        if not chosen:
-            return np.zeros((0, 2)), np.zeros(0)
-        return np.concatenate(chosen), np.concatenate(depths)
 
     # per frame -----------------------------------------------------------------------------
     def wire_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -417,6 +397,8 @@ def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: i
         truth=tuple(truth),
         seed_xy=scene.seed_xy,
         lumen_mask=scene.anatomy.lumen_mask,
-        artefacts_xy=scene.to_px(scene.artefacts_mm),
+        artefacts_xy=scene.to_px(np.array([a.centre_mm for a in scene.artefacts]).reshape(-1, 2)),
+        artefact_kinds=tuple(a.kind for a in scene.artefacts),
+        artefact_reach_mm=np.array([a.reach_mm for a in scene.artefacts]),
         window=window,
     )

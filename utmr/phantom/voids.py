@@ -35,6 +35,21 @@ def dipole_strength_hz_mm3(radius_mm: float, susceptibility_ppm: float, field_st
     return susceptibility_ppm * 1e-6 / 3.0 * GAMMA_BAR_HZ_PER_T * field_strength_t * radius_mm**3
 
 
+def void_reach_mm(radius_mm: float, susceptibility_ppm: float, config: PhantomConfig) -> float:
+    """In-plane distance (mm) from a sphere's centre out to which it visibly changes the image.
+
+    The largest of the sphere itself, the distance at which the phase ``2 pi df t`` changes by
+    pi across one voxel along B0 (``r^4 = 12 |F| t voxel``, the strong lobe
+    ``|3 cos^2 - 1| = 2``) and the distance at which the read-out shift ``df / bandwidth`` is
+    half a pixel (``r^3 = 4 |F| / bandwidth``).
+    """
+    strength = abs(dipole_strength_hz_mm3(radius_mm, susceptibility_ppm, config.field_strength_t))
+    voxel = max(config.pixel_spacing_mm)
+    dephasing = (12.0 * strength * config.dephasing_ms / 1000.0 * voxel) ** 0.25
+    shift = (4.0 * strength / config.pixel_bandwidth_hz) ** (1.0 / 3.0)
+    return max(float(radius_mm), dephasing, shift)
+
+
 @dataclass(frozen=True)
 class VoidKernel:
     """Depth-integrated complex signal modulation around one magnetised sphere.
@@ -93,8 +108,8 @@ def build_kernel(config: PhantomConfig, radius_mm: float, susceptibility_ppm: fl
     strength = dipole_strength_hz_mm3(radius_mm, susceptibility_ppm, config.field_strength_t)
     t = config.dephasing_ms / 1000.0
     bandwidth = config.pixel_bandwidth_hz
-    reach_phase = (2.0 * 2.0 * np.pi * strength * t / PHASE_TOLERANCE_RAD) ** (1.0 / 3.0)
-    reach_shift = (2.0 * strength / (bandwidth * 0.01)) ** (1.0 / 3.0)
+    reach_phase = (2.0 * 2.0 * np.pi * abs(strength) * t / PHASE_TOLERANCE_RAD) ** (1.0 / 3.0)
+    reach_shift = (2.0 * abs(strength) / (bandwidth * 0.01)) ** (1.0 / 3.0)
     reach = float(np.clip(max(reach_phase, reach_shift, 4.0 * radius_mm), 3.0, 30.0))
     size = _odd_fast_size(2 * int(np.ceil(reach / min(dx, dy))) + 1)
     half = size // 2

@@ -1,0 +1,227 @@
+"""Accuracy of the processing chain with a preset on the built-in phantom, and a look at the real series.
+
+Phantom: for each scenario (and each phantom seed asked for), the chain runs over every frame
+with the preset (default ``data/presets/phantom.json``), detections are matched one-to-one to
+the truth within the cutoff (5 mm) by :func:`utmr.compare.scoring.score_run`, and the table
+gives recall, precision, F1, the mean localisation error of the matched pairs (mm), the false
+detections and how many of them lie within 2 mm of one of the phantom's static artefacts' dark
+voids (``artefact_reach_mm`` in the truth file).
+With several seeds, the last rows give the median over seeds per scenario.
+
+``--overlays K`` writes, per scenario and seed, the K frames with the most errors to
+``--out`` (``bench-output/``): the frame around the vessel, magnified, with the chain's vessel
+mask outline (blue), the truth markers (green circles), the markers hidden from the truth
+(yellow dots), the reach of each static artefact's void (magenta circle), the detections (red
+crosses) and each matched pair joined.
+
+``--kcl`` runs the kcl preset over the real series (``../shared/data/kcl_tse_wire``), prints how
+many markers each frame gave and writes two contact sheets: ``kcl_early.png`` (frames 0-30) and
+``kcl_late.png`` (frames 50-99), the lower aorta of each frame with its detections.
+
+Run: ``python benchmarks/accuracy_bench.py [--preset P] [--seeds 0,1,2] [--frames N]
+[--overlays K] [--kcl] [--out DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from utmr.atomic import atomic_write_bytes
+from utmr.compare.scoring import score_run
+from utmr.phantom import SCENARIOS, generate_phantom
+from utmr.pipeline import Chain, detect_scan, load_preset
+from utmr.resources import PROJECT_ROOT, preset_path
+
+KCL = PROJECT_ROOT.parent / "shared" / "data" / "kcl_tse_wire"
+CUTOFF_MM = 5.0
+ARTEFACT_NEAR_MM = 2.0
+ZOOM = 4
+
+
+def _distances_mm(a: np.ndarray, b: np.ndarray, spacing) -> np.ndarray:
+    sy, sx = spacing
+    d = a[:, None, :] - b[None, :, :]
+    return np.hypot(d[..., 0] * sx, d[..., 1] * sy)
+
+
+def on_artefacts(score, detections, truth) -> int:
+    """False detections within :data:`ARTEFACT_NEAR_MM` of a static artefact's dark void."""
+    artefacts_xy = np.asarray(truth.extra["artefacts"], float).reshape(-1, 2)
+    reach = np.asarray(truth.extra["artefact_reach_mm"], float)
+    if len(artefacts_xy) == 0:
+        return 0
+    count = 0
+    for frame_score, found in zip(score.frames, detections.frames):
+        wrong = found.points[frame_score.match.incorrect]
+        if len(wrong):
+            near = _distances_mm(wrong, artefacts_xy, truth.pixel_spacing_mm) <= reach + ARTEFACT_NEAR_MM
+            count += int(near.any(axis=1).sum())
+    return count
+
+
+def _save_png(path: Path, rgb: np.ndarray) -> None:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError(f"{path}: could not encode PNG")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def _magnified(image_u8: np.ndarray, box) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    crop = image_u8[y0:y1, x0:x1]
+    big = cv2.resize(crop, (crop.shape[1] * ZOOM, crop.shape[0] * ZOOM), interpolation=cv2.INTER_NEAREST)
+    return cv2.cvtColor(big, cv2.COLOR_GRAY2RGB)
+
+
+def _to_big(xy, box) -> tuple[int, int]:
+    return (int(round((xy[0] - box[0] + 0.5) * ZOOM - 0.5)), int(round((xy[1] - box[1] + 0.5) * ZOOM - 0.5)))
+
+
+def _draw_cross(rgb, xy, box, color) -> None:
+    cx, cy = _to_big(xy, box)
+    cv2.line(rgb, (cx - 5, cy - 5), (cx + 5, cy + 5), color, 1, cv2.LINE_AA)
+    cv2.line(rgb, (cx - 5, cy + 5), (cx + 5, cy - 5), color, 1, cv2.LINE_AA)
+
+
+def overlay(image_u8, box, *, mask=None, truth_xy=(), hidden_xy=(), artefacts_xy=(), artefact_radius_px=(),
+            detections_xy=(), pairs=(), title="") -> np.ndarray:
+    """RGB picture of ``image_u8`` inside ``box`` (x0, y0, x1, y1) magnified :data:`ZOOM` times."""
+    rgb = _magnified(image_u8, box)
+    if mask is not None:
+        big = cv2.resize(mask[box[1]:box[3], box[0]:box[2]].astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                         interpolation=cv2.INTER_NEAREST)
+        contours, _ = cv2.findContours(big, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(rgb, contours, -1, (60, 120, 255), 1)
+    for xy, radius in zip(artefacts_xy, artefact_radius_px):
+        cv2.circle(rgb, _to_big(xy, box), int(round(max(radius, 1.0) * ZOOM)), (255, 0, 255), 1, cv2.LINE_AA)
+    for xy in hidden_xy:
+        cv2.circle(rgb, _to_big(xy, box), 2, (255, 220, 0), -1)
+    for xy in truth_xy:
+        cv2.circle(rgb, _to_big(xy, box), 3 * ZOOM, (0, 220, 0), 1, cv2.LINE_AA)
+    for a, b in pairs:
+        cv2.line(rgb, _to_big(a, box), _to_big(b, box), (255, 255, 0), 1, cv2.LINE_AA)
+    for xy in detections_xy:
+        _draw_cross(rgb, xy, box, (255, 40, 40))
+    if title:
+        cv2.putText(rgb, title, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return rgb
+
+
+def write_overlays(phantom, params, score, detections, count: int, out_dir: Path) -> list[Path]:
+    """The ``count`` frames of ``phantom`` with the most misses and false detections, as PNGs."""
+    scan = phantom.to_scan()
+    truth = phantom.truth_points()
+    artefacts = np.asarray(truth.extra["artefacts"], float).reshape(-1, 2)
+    errors = np.array([f.n_missed + f.n_incorrect for f in score.frames])
+    order = np.argsort(-errors, kind="stable")[:count]
+    ys, xs = np.nonzero(phantom.lumen_mask)
+    rows, cols = phantom.lumen_mask.shape
+    box = (max(int(xs.min()) - 6, 0), 0, min(int(xs.max()) + 7, cols), rows)
+    chain = Chain(params, cache=False)
+    written = []
+    for index in order:
+        if errors[index] == 0:
+            break
+        frame_score = score.frames[index]
+        result = chain.run(scan.display(int(index)), spacing_mm=scan.pixel_spacing_mm, frame_index=int(index))
+        t = phantom.truth[int(index)]
+        found = detections.frames[int(index)].points
+        pairs = [(t.markers_xy[i], found[j]) for i, j in zip(frame_score.match.truth_index,
+                                                            frame_score.match.detection_index)]
+        title = (f"{phantom.config.scenario} seed {phantom.config.seed} frame {index}: "
+                 f"{frame_score.n_missed} missed, {frame_score.n_incorrect} false")
+        radius = phantom.artefact_reach_mm / min(phantom.pixel_spacing_mm)
+        rgb = overlay(scan.display(int(index)), box, mask=result.mask, truth_xy=t.markers_xy, hidden_xy=t.hidden_xy,
+                      artefacts_xy=artefacts, artefact_radius_px=radius, detections_xy=found, pairs=pairs,
+                      title=title)
+        path = out_dir / f"accuracy_{phantom.config.scenario}_seed{phantom.config.seed}_f{int(index):02d}.png"
+        _save_png(path, rgb)
+        written.append(path)
+    return written
+
+
+def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overlays: int, out_dir: Path) -> None:
+    params = load_preset(preset)
+    print(f"accuracy: {preset.name}, one-to-one matching within {CUTOFF_MM:g} mm")
+    print(f"{'scenario':<15}{'seed':>5}{'frames':>7}{'truth':>7}{'found':>7}{'recall':>8}{'precision':>10}"
+          f"{'F1':>7}{'mean err mm':>12}{'FP':>5}{'FP on artefacts':>16}")
+    table: dict[str, list[tuple[float, float, float, float]]] = {}
+    for scenario in SCENARIOS:
+        for seed in seeds:
+            phantom = generate_phantom(scenario, seed=seed, n_frames=n_frames)
+            truth = phantom.truth_points()
+            detections = detect_scan(phantom.to_scan(), params)
+            score = score_run(truth, detections, cutoff_mm=CUTOFF_MM)
+            t = score.totals
+            near = on_artefacts(score, detections, truth)
+            print(f"{scenario:<15}{seed:>5}{t.n_frames:>7}{t.n_truth:>7}{t.n_detections:>7}{t.recall:>8.3f}"
+                  f"{t.precision:>10.3f}{t.f1:>7.3f}{score.error.mean_mm:>12.3f}{t.n_incorrect:>5}{near:>16}")
+            table.setdefault(scenario, []).append((t.recall, t.precision, t.f1, score.error.mean_mm))
+            if overlays > 0:
+                out_dir.mkdir(parents=True, exist_ok=True)
+                for path in write_overlays(phantom, params, score, detections, overlays, out_dir):
+                    print(f"    wrote {path}")
+    if len(seeds) > 1:
+        print(f"median over seeds {','.join(map(str, seeds))}:")
+        for scenario, rows in table.items():
+            r, p, f, e = (statistics.median(v) for v in zip(*rows))
+            print(f"{scenario:<15}{'':>5}{'':>7}{'':>7}{'':>7}{r:>8.3f}{p:>10.3f}{f:>7.3f}{e:>12.3f}")
+
+
+def _sheet(tiles: list[np.ndarray], columns: int) -> np.ndarray:
+    h, w = tiles[0].shape[:2]
+    rows = (len(tiles) + columns - 1) // columns
+    sheet = np.zeros((rows * h, columns * w, 3), np.uint8)
+    for i, tile in enumerate(tiles):
+        r, c = divmod(i, columns)
+        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
+    return sheet
+
+
+def kcl_look(out_dir: Path) -> None:
+    from utmr.scan import read_scan
+
+    scan = read_scan(KCL)
+    params = load_preset(preset_path("kcl"))
+    detections = detect_scan(scan, params)
+    counts = [len(f.points) for f in detections.frames]
+    print(f"\nkcl preset on {KCL.name}: markers per frame")
+    for start in range(0, len(counts), 25):
+        print(f"  frames {start:>2}-{min(start + 24, len(counts) - 1):>2}: "
+              + " ".join(f"{c}" for c in counts[start:start + 25]))
+    box = (110, 120, 220, 280)  # the lower aorta and the bifurcation, x0, y0, x1, y1 px
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, frames in (("early", range(0, 31)), ("late", range(50, 100))):
+        tiles = []
+        for i in frames:
+            rgb = overlay(scan.display(i), box, detections_xy=detections.frames[i].points,
+                          title=f"frame {i}: {counts[i]}")
+            tiles.append(cv2.resize(rgb, (rgb.shape[1] // 2, rgb.shape[0] // 2), interpolation=cv2.INTER_AREA))
+        path = out_dir / f"kcl_{name}.png"
+        _save_png(path, _sheet(tiles, 8))
+        print(f"  wrote {path}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", type=Path, default=preset_path("phantom"), help="preset for the phantom")
+    parser.add_argument("--seeds", default="0", help="phantom seeds, comma-separated (default 0)")
+    parser.add_argument("--frames", type=int, default=None, help="phantom frames (default: the scenario's 40)")
+    parser.add_argument("--overlays", type=int, default=0, metavar="K", help="write the K worst frames as PNGs")
+    parser.add_argument("--kcl", action="store_true", help="also run the kcl preset on the real series")
+    parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "bench-output", help="folder for pictures")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    phantom_accuracy(args.preset, seeds, args.frames, args.overlays, args.out)
+    if args.kcl and KCL.is_dir():
+        kcl_look(args.out)
+
+
+if __name__ == "__main__":
+    main()
