@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
 
 from utmr.pipeline.markers import Candidates
 
@@ -45,22 +46,36 @@ def distance_mm_to_px(distance_mm: float, spacing_mm) -> float:
     return float(distance_mm) / (0.5 * (row + col))
 
 
-def _components(n: int, pairs: np.ndarray) -> np.ndarray:
-    """Connected-component labels 0..k-1 of n nodes joined by ``pairs`` (p, 2), numbered in
-    order of each component's lowest node."""
+_DENSE_MAX = 128
+"""Up to this many candidates the pairs come from the dense distance matrix (cheaper than a
+k-d tree for few points)."""
+
+
+def _pairs(xy: np.ndarray, distance_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (a, b) of the candidate pairs at most ``distance_px`` apart (each pair at
+    least once; pairs of a node with itself may be included)."""
+    if len(xy) <= _DENSE_MAX:
+        return np.nonzero(cdist(xy, xy, "sqeuclidean") <= distance_px * distance_px)
+    pairs = cKDTree(xy).query_pairs(distance_px, output_type="ndarray")
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected-component labels 0..k-1 of n nodes joined by the pairs ``(a[i], b[i])``,
+    numbered in order of each component's lowest node."""
     root = np.arange(n)
-    if len(pairs):
-        a, b = pairs[:, 0], pairs[:, 1]
+    if len(a):
         while True:
             low = np.minimum(root[a], root[b])
             before = root.copy()
             np.minimum.at(root, a, low)
             np.minimum.at(root, b, low)
             root = root[root]
-            if np.array_equal(root, before):
+            if (root == before).all():
                 break
-    _, labels = np.unique(root, return_inverse=True)
-    return labels
+    # root[i] is now the lowest node of i's component: number the roots in increasing order.
+    rank = (root == np.arange(n)).cumsum() - 1
+    return rank[root]
 
 
 def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
@@ -86,8 +101,7 @@ def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     xy = candidates.xy[order]
     score = candidates.score[order]
     size = candidates.size_px[order]
-    pairs = cKDTree(xy).query_pairs(float(distance_px), output_type="ndarray")
-    labels = _components(n, pairs)
+    labels = _components(n, *_pairs(xy, float(distance_px)))
     m = int(labels.max()) + 1
     weight = np.maximum(score, 1e-6)
     wsum = np.bincount(labels, weight, m)
