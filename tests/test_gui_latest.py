@@ -53,3 +53,21 @@ def test_invalidate_refuses_everything_issued_before():
     gate.invalidate()  # e.g. another scan was opened
     assert not gate.accept(old)
     assert gate.accept(gate.issue())
+
+
+def test_busy_until_the_taker_finishes():
+    slot = LatestSlot()
+    assert not slot.busy()
+    slot.put("a")
+    assert slot.busy() and slot.pending()
+    assert slot.take(timeout=0) == "a"
+    assert slot.busy() and not slot.pending()  # taken, still being worked on
+    slot.finish()
+    assert not slot.busy()
+
+
+def test_take_times_out_with_none_and_keeps_serving():
+    slot = LatestSlot()
+    assert slot.take(timeout=0.01) is None
+    slot.put("b")
+    assert slot.take(timeout=0.01) == "b"

@@ -25,6 +25,7 @@ class LatestSlot(Generic[T]):
         self._cond = threading.Condition()
         self._item: T | None = None
         self._closed = False
+        self._running = False
         self.replaced = 0
         """How many waiting items were replaced by newer ones (never run)."""
 
@@ -38,16 +39,30 @@ class LatestSlot(Generic[T]):
             return old
 
     def take(self, timeout: float | None = None) -> T | None:
-        """Wait for an item and remove it; None when closed (or after ``timeout`` seconds)."""
+        """Wait for an item and remove it; None when closed (or after ``timeout`` seconds).
+        The taker is then busy with it until :meth:`finish`."""
         with self._cond:
-            if self._item is None and not self._closed:
-                self._cond.wait(timeout)
+            self._cond.wait_for(lambda: self._item is not None or self._closed, timeout)
+            if self._closed or self._item is None:
+                return None
             item, self._item = self._item, None
-            return None if self._closed else item
+            self._running = True
+            return item
+
+    def finish(self) -> None:
+        """The taker is done with the item it took."""
+        with self._cond:
+            self._running = False
 
     def pending(self) -> bool:
+        """True while an item waits to be taken."""
         with self._cond:
             return self._item is not None
+
+    def busy(self) -> bool:
+        """True while an item waits or the taker works on one."""
+        with self._cond:
+            return self._item is not None or self._running
 
     def close(self) -> None:
         """Wake the worker for good: every later :meth:`take` returns None."""

@@ -86,16 +86,33 @@ class ChainRunner:
 
 
 def link_views(a: ImageView, b: ImageView) -> None:
-    """Make two views zoom and scroll together."""
+    """Make two views zoom and scroll together. A fitted view fits itself on resize, so only a
+    zoom chosen by the user is copied; a guard stops the two views echoing each other."""
+    echoing = [False]
+
     def follow(source: ImageView, target: ImageView) -> None:
-        def zoom(_factor: float) -> None:
-            if target.transform() != source.transform():
-                target.setTransform(source.transform())
-            target.horizontalScrollBar().setValue(source.horizontalScrollBar().value())
-            target.verticalScrollBar().setValue(source.verticalScrollBar().value())
+        def zoom(factor: float) -> None:
+            if echoing[0] or source.is_fitted():
+                return
+            echoing[0] = True
+            try:
+                target.set_zoom(factor)
+                target.horizontalScrollBar().setValue(source.horizontalScrollBar().value())
+                target.verticalScrollBar().setValue(source.verticalScrollBar().value())
+            finally:
+                echoing[0] = False
+
+        def scroll(bar_of_target, value: int) -> None:
+            if not echoing[0] and not source.is_fitted():
+                echoing[0] = True
+                try:
+                    bar_of_target().setValue(value)
+                finally:
+                    echoing[0] = False
+
         source.zoom_changed.connect(zoom)
-        source.horizontalScrollBar().valueChanged.connect(target.horizontalScrollBar().setValue)
-        source.verticalScrollBar().valueChanged.connect(target.verticalScrollBar().setValue)
+        source.horizontalScrollBar().valueChanged.connect(lambda v: scroll(target.horizontalScrollBar, v))
+        source.verticalScrollBar().valueChanged.connect(lambda v: scroll(target.verticalScrollBar, v))
 
     follow(a, b)
     follow(b, a)
@@ -161,6 +178,12 @@ class PlayerPage(QWidget):
     # -- set-up --------------------------------------------------------------------------------
 
     def _setup_views(self) -> None:
+        for view in self.image_views():
+            # Scroll bars that appear as needed can toggle for ever at some window sizes while a
+            # view is fitted (each toggle resizes the viewport and refits it); panning works
+            # without them (middle drag, wheel, zoom about the cursor).
+            view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+            view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         link_views(self.originalView, self.processedView)
         plot = self.plotView
         plot.setBackground("w")

@@ -130,14 +130,12 @@ class LiveChain(QObject):
         super().__init__(parent)
         self._runner = runner
         self._slot: LatestSlot[ChainRequest] = LatestSlot()
-        self._busy = threading.Event()
         self._thread = _ChainThread(self)
         self.destroyed.connect(functools.partial(_end_thread, self._thread, self._slot.close))
         self._thread.start()
 
     def submit(self, request: ChainRequest) -> None:
         """Queue ``request``, replacing any request still waiting."""
-        self._busy.set()
         self._slot.put(request)
 
     @property
@@ -146,8 +144,9 @@ class LiveChain(QObject):
         return self._slot.replaced
 
     def idle(self) -> bool:
-        """True when nothing is running or waiting (call from the thread that submits)."""
-        return not self._busy.is_set() and not self._slot.pending()
+        """True when nothing is running or waiting (the last reply may still be on its way to
+        the GUI thread's event queue)."""
+        return not self._slot.busy()
 
     def stop(self, ms: int = 10_000) -> None:
         """Stop the worker (after the run in progress) and wait for it."""
@@ -168,6 +167,7 @@ class LiveChain(QObject):
                 traceback.print_exc(file=sys.stderr)
                 result, error = None, f"{type(failure).__name__}: {failure}"
             seconds = time.perf_counter() - start
-            self.reply.emit(ChainReply(request, result, error, seconds))
-            if not self._slot.pending():
-                self._busy.clear()
+            try:
+                self.reply.emit(ChainReply(request, result, error, seconds))
+            finally:
+                self._slot.finish()
