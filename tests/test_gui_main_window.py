@@ -160,14 +160,18 @@ def test_workbench_starts_on_the_phantom_with_its_preset(qtbot, settings, monkey
     close(window, monkeypatch)
 
 
-def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot):
+def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot, screenshot_dir):
     window.session.set_scan(small_phantom())
     labeller = window.page("labeller").labeler
     assert labeller.scan is small_phantom()
     window.show_page("labeller")
+    qtbot.wait(50)
     assert window.page("labeller").image_views()[0].image() is not None
-    compare = window.page("compare")
-    assert compare._scan is small_phantom()
+    window.grab().save(str(screenshot_dir / "labeller_page.png"))
+    window.show_page("compare")
+    qtbot.wait(50)
+    assert window.page("compare")._scan is small_phantom()
+    window.grab().save(str(screenshot_dir / "compare_page.png"))
 
 
 def test_shortcut_help_lists_the_keys(window, qtbot):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from utmr.gui.overlay import export_frame, measurements, reason_summary, stage_label, timing_rows, wire_segments
+from utmr.gui.overlay import colour_runs, export_frame, measurements, reason_summary, stage_label, timing_rows, wire_segments
 from utmr.pipeline.chain import UNKNOWN_RGB, Chain
 from utmr.pipeline.params import Params
 from utmr.pipeline.result import IMAGE_NAMES
@@ -67,3 +67,13 @@ def test_every_image_has_a_label():
     labels = [stage_label(name) for name in IMAGE_NAMES]
     assert len(set(labels)) == len(labels)
     assert stage_label("new_image") == "New image"
+
+
+def test_colour_runs_join_segments_of_one_colour():
+    spline = np.column_stack([np.arange(6.0), np.zeros(6)])
+    colours = np.array([[0, 200, 0], [2, 198, 1], [255, 210, 0], [255, 210, 0], [230, 0, 0]], np.uint8)
+    runs = colour_runs(spline, colours)
+    assert [len(points) for points, _ in runs] == [3, 3, 2]
+    assert [rgb for _, rgb in runs] == [(0, 200, 0), (255, 210, 0), (230, 0, 0)]
+    assert np.array_equal(runs[0][0][-1], runs[1][0][0])  # runs meet
+    assert colour_runs(spline[:1], colours[:0]) == []

@@ -168,3 +168,17 @@ def test_next_due_tells_the_timer_when_to_come_back():
 def test_refuses_an_empty_scan():
     with pytest.raises(ValueError, match="at least one frame"):
         Playback(0)
+
+
+def test_awaiting_presentation_only_in_every_frame_mode():
+    pb = Playback(10, base_fps=10.0, every_frame=True)
+    pb.play(0.0)
+    assert not pb.awaiting_presentation  # the paused-on frame counts as shown
+    assert pb.tick(0.2) == 1
+    assert pb.awaiting_presentation
+    pb.presented(1, 0.21)
+    assert not pb.awaiting_presentation
+    skip = Playback(10, base_fps=10.0)
+    skip.play(0.0)
+    skip.tick(0.2)
+    assert not skip.awaiting_presentation

@@ -83,6 +83,24 @@ def wire_segments(result: FrameResult) -> tuple[np.ndarray, np.ndarray] | None:
     return spline, np.asarray(colors, dtype=np.uint8)
 
 
+def colour_runs(spline_xy: np.ndarray, segment_rgb: np.ndarray, *, tolerance: int = 8
+                ) -> list[tuple[np.ndarray, tuple[int, int, int]]]:
+    """The wire as few polylines: consecutive segments whose colours stay within ``tolerance``
+    (per channel, 0..255) of the first segment of their run form one run ``(points (n, 2), rgb
+    of that first segment)``; neighbouring runs share their end point. (A view draws a few runs
+    much faster than one line per segment.)"""
+    points = np.asarray(spline_xy, dtype=np.float64).reshape(-1, 2)
+    colours = np.asarray(segment_rgb, dtype=np.int64).reshape(-1, 3)
+    if len(points) < 2 or len(colours) == 0:
+        return []
+    runs, start = [], 0
+    for j in range(1, len(colours) + 1):
+        if j == len(colours) or np.abs(colours[j] - colours[start]).max() > tolerance:
+            runs.append((points[start:j + 1], tuple(int(v) for v in colours[start])))
+            start = j
+    return runs
+
+
 @dataclass(frozen=True)
 class Measurements:
     """The final view's numbers: minimum wall distance (mm) and the spline point ``min_xy``

@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
-
 import numpy as np
 
 SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
@@ -59,20 +57,6 @@ def scanner_times_usable(frame_times_s: np.ndarray | None, n_frames: int) -> boo
     )
 
 
-@dataclass(frozen=True)
-class PlaybackState:
-    """What the player shows: the frame, its media time (s), whether playing, and the settings."""
-
-    index: int
-    media_time_s: float
-    playing: bool
-    speed: float
-    loop: bool
-    mode: str
-    every_frame: bool
-    achieved_fps: float | None
-
-
 class Playback:
     """Play/pause, step, seek, speed, loop and scanner mode over ``n_frames`` frames.
 
@@ -88,7 +72,7 @@ class Playback:
         self._frame_times = None if frame_times_s is None else np.asarray(frame_times_s, dtype=float)
         self._base_fps = float(base_fps)
         self._mode = mode
-        self._times = media_times(self._n, self._frame_times, self._base_fps, mode)
+        self._set_times(media_times(self._n, self._frame_times, self._base_fps, mode))
         self._speed = _check_speed(speed)
         self.loop = bool(loop)
         self.every_frame = bool(every_frame)
@@ -123,10 +107,6 @@ class Playback:
         return self._mode
 
     @property
-    def base_fps(self) -> float:
-        return self._base_fps
-
-    @property
     def scanner_available(self) -> bool:
         """Whether the scan's acquisition times can drive scanner mode."""
         return scanner_times_usable(self._frame_times, self._n)
@@ -134,21 +114,15 @@ class Playback:
     @property
     def duration_s(self) -> float:
         """Media time of one pass: the last frame's time plus one interval."""
-        return float(self._times[-1] + self._interval_after(self._n - 1))
+        return self._duration
 
     def media_time(self, index: int | None = None) -> float:
         """Media time (s) of frame ``index`` (default: the current frame)."""
         return float(self._times[self._index if index is None else index])
 
     def frame_interval_s(self) -> float:
-        """The nominal media interval between frames at 1x (s)."""
-        if self._n < 2:
-            return 1.0 / self._base_fps
-        return float(np.median(np.diff(self._times)))
-
-    def state(self, now: float) -> PlaybackState:
-        return PlaybackState(self._index, self.media_time(), self._playing, self._speed, self.loop,
-                             self._mode, self.every_frame, self.achieved_fps(now))
+        """The nominal media interval between frames at 1x (s): the median one."""
+        return self._interval
 
     # -- controls ------------------------------------------------------------------------------
 
@@ -203,13 +177,13 @@ class Playback:
 
     def set_mode(self, mode: str, now: float) -> None:
         """``"fixed"`` (``base_fps``) or ``"scanner"`` (acquisition times)."""
-        self._times = media_times(self._n, self._frame_times, self._base_fps, mode)
+        self._set_times(media_times(self._n, self._frame_times, self._base_fps, mode))
         self._mode = mode
         self._reanchor(now)
 
     def set_base_fps(self, fps: float, now: float) -> None:
-        self._times = media_times(self._n, self._frame_times, float(fps), self._mode)
         self._base_fps = float(fps)
+        self._set_times(media_times(self._n, self._frame_times, self._base_fps, self._mode))
         self._reanchor(now)
 
     # -- the clock -----------------------------------------------------------------------------
@@ -242,6 +216,11 @@ class Playback:
             return None
         return (len(recent) - 1) / (recent[-1] - recent[0])
 
+    @property
+    def awaiting_presentation(self) -> bool:
+        """True when "show every frame" waits for the current frame to be presented."""
+        return self._playing and self.every_frame and self._presented_index != self._index
+
     def next_due(self, now: float) -> float | None:
         """Wall seconds until the next frame is due (0 if overdue), or None when paused."""
         if not self._playing:
@@ -266,10 +245,15 @@ class Playback:
         self._anchor_media = start
         self._last_presented_wall = now
 
+    def _set_times(self, times: np.ndarray) -> None:
+        self._times = times
+        self._interval = float(np.median(np.diff(times))) if self._n > 1 else 1.0 / self._base_fps
+        self._duration = float(times[-1] + self._interval)
+
     def _interval_after(self, index: int) -> float:
         if index + 1 < self._n:
             return float(self._times[index + 1] - self._times[index])
-        return self.frame_interval_s() if self._n > 1 else 1.0 / self._base_fps
+        return self._interval
 
     def _position(self, now: float) -> float:
         return self._anchor_media + max(0.0, now - self._anchor_wall) * self._speed

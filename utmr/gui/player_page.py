@@ -34,6 +34,7 @@ from utmr.gui.image_view import ImageView
 from utmr.gui.latest import ChainReply, ChainRequest, ResultGate
 from utmr.gui.live_score import LiveScorePanel, draw_point_status
 from utmr.gui.overlay import (
+    colour_runs,
     export_frame,
     measurements,
     reason_summary,
@@ -59,7 +60,7 @@ from utmr.points import save_points
 from utmr.resources import PRESETS_DIR, ui_path
 from utmr.scan import Scan
 
-TICK_MS = 4
+MAX_TICK_MS = 20
 FPS_REFRESH_S = 0.25
 SEED_RGB = (255, 0, 255)
 DEFAULT_STAGE = "overlay"
@@ -163,7 +164,6 @@ class PlayerPage(QWidget):
 
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.PreciseTimer)
-        self.timer.setInterval(TICK_MS)
         self.timer.timeout.connect(self._tick)
 
         self._setup_views()
@@ -172,6 +172,10 @@ class PlayerPage(QWidget):
         self.mainSplitter.setStretchFactor(0, 3)
         self.mainSplitter.setStretchFactor(1, 1)
         self.plotView.setVisible(False)
+        lines = self.fontMetrics().lineSpacing()
+        for label in (self.resultLabel, self.timingLabel):  # a fixed height: the views do not jump
+            label.setFixedHeight(6 * lines + 4)
+            label.setAlignment(Qt.AlignLeft | Qt.AlignTop)
         self._preset_changed()
         self._update_controls()
 
@@ -363,6 +367,7 @@ class PlayerPage(QWidget):
             self.live_score.frame_result(reply.request.frame, reply.result.markers.xy)
         if self.playback is not None:
             self.playback.presented(reply.request.frame, time.monotonic())
+            self._schedule()
         self.rendered.emit(reply.request.frame)
 
     # -- drawing the processed view ------------------------------------------------------------
@@ -402,8 +407,8 @@ class PlayerPage(QWidget):
         m = measurements(result)
         segments = wire_segments(result)
         if segments is not None:
-            spline, colors = segments
-            view.add_polyline(spline, layer="wire", segment_colors=[tuple(c) for c in colors], width_px=3.0)
+            for points, rgb in colour_runs(*segments):
+                view.add_polyline(points, layer="wire", color=rgb, width_px=3.0)
         markers = result.wire.markers_xy if result.wire is not None else result.markers.xy
         if len(markers):
             view.add_points(markers, layer="markers", color=MARKER_RGB, shape="circle", size_px=11, width_px=1.5)
@@ -486,7 +491,7 @@ class PlayerPage(QWidget):
             return
         now = time.monotonic()
         if self.playback.toggle(now):
-            self.timer.start()
+            self._schedule()
         else:
             self.timer.stop()
         self._update_controls()
@@ -554,10 +559,24 @@ class PlayerPage(QWidget):
         if not playback.playing:
             self.timer.stop()
             self._update_controls()
+            return
+        self._schedule()
         if now - self._last_fps_update >= FPS_REFRESH_S:
             self._last_fps_update = now
             fps = playback.achieved_fps(now)
             self.fpsLabel.setText("- fps" if fps is None else f"{fps:.1f} fps")
+
+    def _schedule(self) -> None:
+        """Come back when the next frame is due (or, while a frame is awaited in "show every
+        frame" mode, at the latest after :data:`MAX_TICK_MS`; its arrival ticks at once)."""
+        playback = self.playback
+        if playback is None or not playback.playing:
+            return
+        if playback.awaiting_presentation:
+            self.timer.start(MAX_TICK_MS)
+            return
+        due = playback.next_due(time.monotonic())
+        self.timer.start(int(min(max(due * 1000.0, 1.0), MAX_TICK_MS)))
 
     def _update_controls(self) -> None:
         has_scan = self.scan is not None

@@ -79,13 +79,6 @@ class Settings:
     def set_geometry(self, geometry: QByteArray) -> None:
         self._q.setValue("window/geometry", geometry)
 
-    def window_state(self) -> QByteArray | None:
-        value = self._q.value("window/state")
-        return value if isinstance(value, QByteArray) and not value.isEmpty() else None
-
-    def set_window_state(self, state: QByteArray) -> None:
-        self._q.setValue("window/state", state)
-
     def page(self) -> str:
         return self._q.value("window/page", "", type=str)
 

@@ -76,12 +76,6 @@ class Task(QObject):
         """Ask the job to stop at its next check; it reports ``cancelled()``."""
         self._cancel.set()
 
-    def is_cancelled(self) -> bool:
-        return self._cancel.is_set()
-
-    def is_running(self) -> bool:
-        return self._thread.isRunning()
-
     def wait(self, ms: int = 30_000) -> bool:
         """Block until the job ends (for shutdown and tests); True if it ended."""
         return self._thread.wait(ms)
