@@ -319,8 +319,10 @@ class Chain:
             found = markers.detect_blobs(
                 image, min_threshold=lo, max_threshold=hi, threshold_step=s["threshold_step"],
                 min_area=s["area_range"][0], max_area=s["area_range"][1],
-                min_circularity=s["min_circularity"], min_convexity=s["min_convexity"],
-                min_inertia=s["min_inertia"], roi=m.bbox, mask=m.mask, min_repeatability=s["min_repeatability"])
+                min_circularity=s["min_circularity"], max_circularity=s["max_circularity"],
+                min_convexity=s["min_convexity"], max_convexity=s["max_convexity"],
+                min_inertia=s["min_inertia"], max_inertia=s["max_inertia"], roi=m.bbox, mask=m.mask,
+                min_repeatability=s["min_repeatability"])
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))
         keep = found.score >= s["min_score"]

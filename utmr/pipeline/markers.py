@@ -82,18 +82,12 @@ def mask_bbox(mask: np.ndarray, margin_px: int = 0) -> tuple[int, int, int, int]
     Grown by ``margin_px`` pixels on every side and clipped to the image. None if the mask is
     empty.
     """
-    m = np.asarray(mask, bool)
-    cols = np.flatnonzero(m.any(axis=0))
-    if cols.size == 0:
+    m = np.asarray(mask)
+    x, y, bw, bh = cv2.boundingRect(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
+    if bw == 0:
         return None
-    rows = np.flatnonzero(m.any(axis=1))
     h, w = m.shape
-    return (
-        max(int(cols[0]) - margin_px, 0),
-        max(int(rows[0]) - margin_px, 0),
-        min(int(cols[-1]) + 1 + margin_px, w),
-        min(int(rows[-1]) + 1 + margin_px, h),
-    )
+    return max(x - margin_px, 0), max(y - margin_px, 0), min(x + bw + margin_px, w), min(y + bh + margin_px, h)
 
 
 def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
@@ -242,54 +236,67 @@ def match_templates(
 
 
 @functools.lru_cache(maxsize=16)
-def _square_offsets(radius: int) -> tuple[np.ndarray, np.ndarray]:
-    """(dx, dy) int offsets of every pixel in the square of half-side ``radius`` (read-only)."""
+def _square_offsets(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(dx, dy) int offsets of every pixel in the square of half-side ``radius``, row by row,
+    and the same as float64 (read-only)."""
     d = np.arange(-radius, radius + 1)
     dx = np.tile(d, len(d))
     dy = np.repeat(d, len(d))
-    dx.flags.writeable = False
-    dy.flags.writeable = False
-    return dx, dy
+    out = (dx, dy, dx.astype(np.float64), dy.astype(np.float64))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarray | None, iterations: int):
     """Work of :func:`refine_dark_centroid`; also returns the fraction of lumen pixels in
-    each void's ring (1 without a mask)."""
+    each void's ring (1 without a mask). Every pixel of a square around each start is read
+    at once (n voids x the square's pixels); sums over it are matrix products."""
     h, w = img.shape
-    dx, dy = _square_offsets(int(np.ceil(radius.max() + 3.5)) + 2)
+    half = int(np.ceil(radius.max() + 3.5)) + 2
+    dx, dy, fdx, fdy = _square_offsets(half)
     start = np.floor(xy + 0.5)
-    bx = start[:, :1].astype(np.intp) + dx
-    by = start[:, 1:].astype(np.intp) + dy
-    flat = np.minimum(np.maximum(by, 0), h - 1) * w + np.minimum(np.maximum(bx, 0), w - 1)
+    sx, sy = start.astype(np.intp).T
+    if sx.min() >= half and sy.min() >= half and sx.max() < w - half and sy.max() < h - half:
+        flat = (sy * w + sx)[:, None] + (dy * w + dx)
+    else:
+        flat = np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
     vals = img.ravel()[flat].astype(np.float64)
-    fx = bx - xy[:, :1]
-    fy = by - xy[:, 1:]
+    off = start - xy  # offset of the start pixel from the point
+    fx = off[:, :1] + fdx
+    fy = off[:, 1:] + fdy
     d2 = fx * fx + fy * fy
     r_in2 = (radius + 0.25) ** 2
     ring = (d2 >= (radius + 2.0) ** 2) & (d2 <= (radius + 3.5) ** 2)
     n_all = ring.sum(axis=1)
+    near = d2 <= r_in2
     lumen = None
     if mask is not None:
         lumen = mask.ravel()[flat]
         ring &= lumen
+        inner = near & lumen
+    else:
+        inner = near
     n_ring = ring.sum(axis=1)
-    level = (vals * ring).sum(axis=1) / np.maximum(n_ring, 1)
-    inner = d2 <= r_in2 if lumen is None else (d2 <= r_in2) & lumen
+    level = np.einsum("ij,ij->i", vals, ring) / np.maximum(n_ring, 1)
     core = np.where(inner, vals, np.inf).min(axis=1)
     depth = np.maximum(level - core, 0.0)
     depth[(n_ring == 0) | ~np.isfinite(core)] = 0.0
-    dark = np.maximum(level[:, None] - vals - 0.4 * depth[:, None], 0.0)
+    dark = np.maximum((level - 0.4 * depth)[:, None] - vals, 0.0)
     if lumen is not None:
         dark *= lumen
     shift = np.zeros_like(xy)
-    for _ in range(max(int(iterations), 1)):
-        ux = fx - shift[:, :1]
-        uy = fy - shift[:, 1:]
-        weight = dark * (ux * ux + uy * uy <= r_in2)
+    weight = dark * near
+    for it in range(max(int(iterations), 1)):
+        if it:
+            ux = fx - shift[:, :1]
+            uy = fy - shift[:, 1:]
+            weight = dark * (ux * ux + uy * uy <= r_in2)
         total = weight.sum(axis=1)
-        ok = ((total > 0) & (depth > 0))[:, None]
-        step = np.column_stack([(weight * ux).sum(axis=1), (weight * uy).sum(axis=1)])
-        shift = shift + ok * step / np.where(ok, total[:, None], 1.0)
+        ok = (total > 0) & (depth > 0)
+        # sum of weight * (f - shift) along x and y, with f = off + the square's offsets
+        step = np.column_stack([weight @ fdx, weight @ fdy]) + (off - shift) * total[:, None]
+        shift = shift + np.where(ok[:, None], step / np.where(ok, total, 1.0)[:, None], 0.0)
     score = np.minimum(depth / np.maximum(level, 1e-12), 1.0)
     return xy + shift, score, n_ring / np.maximum(n_all, 1)
 
@@ -320,6 +327,29 @@ def refine_dark_centroid(
     return centre, score
 
 
+def _level_range(min_threshold: float, max_threshold: float, step: float, lo: float, hi: float):
+    """The detector's thresholds ``min_threshold``, ``+ step``, ... below ``max_threshold``
+    (accumulated as OpenCV does) cut to those that split an image whose values lie in
+    ``lo .. hi`` (a threshold below ``lo`` makes it all white, one at or above ``hi`` all
+    black: no blob either way). Returns the (min, max) thresholds to give the detector, or
+    None if no threshold is left."""
+    levels = []
+    t = float(min_threshold)
+    while t < max_threshold:
+        if lo <= t < hi:
+            levels.append(t)
+        t += float(step)
+    if not levels:
+        return None
+    return levels[0], min(levels[-1] + 0.5 * float(step), float(max_threshold))
+
+
+def _upper_limit(value: float) -> float:
+    """OpenCV's blob filters keep ``min <= v < max``: an inclusive maximum for it (1, the top of
+    every ratio, means no limit)."""
+    return 1e9 if value >= 1.0 else float(np.nextafter(value, np.inf))
+
+
 def detect_blobs(
     image: np.ndarray,
     *,
@@ -331,6 +361,9 @@ def detect_blobs(
     min_circularity: float,
     min_convexity: float,
     min_inertia: float,
+    max_circularity: float = 1.0,
+    max_convexity: float = 1.0,
+    max_inertia: float = 1.0,
     roi=None,
     mask=None,
     min_repeatability: int = 2,
@@ -340,11 +373,18 @@ def detect_blobs(
     ``image`` (rows, cols) uint8 (other types are clipped to 0..255); thresholds in grey
     levels (the detector binarises at ``min_threshold``, ``+ threshold_step``, ... below
     ``max_threshold`` and keeps blobs seen at ``min_repeatability`` levels, capped at the
-    number of levels); areas in px²; ``min_circularity``, ``min_convexity``, ``min_inertia``
-    (inertia ratio) in [0, 1]. ``roi`` ``(x0, y0, x1, y1)`` (end excluded) limits where blob
-    centres may lie; ``mask`` (rows, cols) bool, when given, drops blobs outside it (a blob
-    whose centre pixel is outside still counts as inside when more than half of its ring
-    pixels, see :func:`refine_dark_centroid`, are in the mask: a void that is a hole in it).
+    number of levels); areas in px²; circularity, convexity and inertia ratio each within
+    ``min_* .. max_*`` (inclusive, in [0, 1]; a maximum of 1 is no limit). ``roi``
+    ``(x0, y0, x1, y1)`` (end excluded) limits where blob centres may lie; ``mask`` (rows,
+    cols) bool, when given, drops blobs outside it (a blob whose centre pixel is outside still
+    counts as inside when more than half of its ring pixels, see
+    :func:`refine_dark_centroid`, are in the mask: a void that is a hole in it).
+
+    The detector sees the ROI grown by the largest blob's radius, cut further to one pixel
+    around what is not constant there (outside a mask's bounding box a masked image is
+    constant; a constant border changes no contour of the detector's binarised images but
+    costs time at every threshold); thresholds that cannot split what it sees are left out
+    (they find nothing).
 
     Each keypoint is refined with :func:`refine_dark_centroid` (given ``mask``); the score is
     the void's depth relative to its surroundings in [0, 1], the size the keypoint's diameter
@@ -366,11 +406,24 @@ def detect_blobs(
     pad = int(np.ceil(np.sqrt(max(max_area, 1.0) / np.pi))) + 4
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
+    crop = img[cy0:cy1, cx0:cx1]
+    # What differs from the crop's corner value, grown by one pixel (a ring of the constant).
+    bx, by, bw, bh = cv2.boundingRect(cv2.compare(crop, int(crop[0, 0]), cv2.CMP_NE))
+    if bw == 0:
+        return Candidates.empty()
+    tx0, ty0 = max(bx - 1, 0), max(by - 1, 0)
+    tx1, ty1 = min(bx + bw + 1, crop.shape[1]), min(by + bh + 1, crop.shape[0])
+    if (tx1 - tx0 - 1) * (ty1 - ty0 - 1) > max_area:  # the crop's own border contour stays too large
+        crop = crop[ty0:ty1, tx0:tx1]
+        cx0, cy0 = cx0 + tx0, cy0 + ty0
+    lo, hi, _, _ = cv2.minMaxLoc(crop)
+    levels = _level_range(min_threshold, max_threshold, threshold_step, lo, hi)
+    if levels is None:
+        return Candidates.empty()
     n_levels = int(np.ceil((max_threshold - min_threshold) / threshold_step))
 
     params = cv2.SimpleBlobDetector_Params()
-    params.minThreshold = float(min_threshold)
-    params.maxThreshold = float(max_threshold)
+    params.minThreshold, params.maxThreshold = levels
     params.thresholdStep = float(threshold_step)
     params.minRepeatability = int(max(1, min(min_repeatability, n_levels)))
     params.minDistBetweenBlobs = 1.0
@@ -381,14 +434,14 @@ def detect_blobs(
     params.maxArea = float(max_area)
     params.filterByCircularity = True
     params.minCircularity = float(min_circularity)
-    params.maxCircularity = 1e9
+    params.maxCircularity = _upper_limit(max_circularity)
     params.filterByConvexity = True
     params.minConvexity = float(min_convexity)
-    params.maxConvexity = 1e9
+    params.maxConvexity = _upper_limit(max_convexity)
     params.filterByInertia = True
     params.minInertiaRatio = float(min_inertia)
-    params.maxInertiaRatio = 1e9
-    keypoints = cv2.SimpleBlobDetector_create(params).detect(img[cy0:cy1, cx0:cx1])
+    params.maxInertiaRatio = _upper_limit(max_inertia)
+    keypoints = cv2.SimpleBlobDetector_create(params).detect(crop)
     if not keypoints:
         return Candidates.empty()
     kp = np.array([(k.pt[0] + cx0, k.pt[1] + cy0, k.size) for k in keypoints], np.float64)

@@ -10,9 +10,11 @@ A preset file is versioned JSON::
     {"format": "utmr.preset", "version": 1, "name": "...", "description": "...",
      "stages": {"slicing": {"enabled": true, "offset": 0, ...}, ...}}
 
-``name`` and ``description`` are optional; everything else is required. Loading refuses unknown
-keys, missing keys, wrong types and out-of-range values with a :class:`PresetError` naming the
-file and the field (``kcl.json: stages.edges.low_threshold: 1200 is above the maximum 1000``).
+``name`` and ``description`` are optional; everything else is required, except parameters the
+schema declares ``required=False`` (added after presets were first written), which take their
+default when missing. Loading refuses unknown keys, missing keys, wrong types and out-of-range
+values with a :class:`PresetError` naming the file and the field
+(``kcl.json: stages.edges.low_threshold: 1200 is above the maximum 1000``).
 Template image paths are written relative to the preset file and resolved against it on
 loading. Saving is atomic and a save/load round trip gives back equal parameters and the same
 bytes.
@@ -61,12 +63,12 @@ def _resolve_templates(value: tuple[TemplateRef, ...], base_dir: Path | None) ->
 
 
 def _check_order(stage: Stage, values: Mapping[str, Any]) -> str | None:
-    names = stage.ordered
-    for a, b in zip(names, names[1:]):
-        if stage.strict_order and values[a] >= values[b]:
-            return f"{a} {_num(values[a])} must be below {b} {_num(values[b])}"
-        if values[a] > values[b]:
-            return f"{a} {_num(values[a])} must not exceed {b} {_num(values[b])}"
+    for names in stage.ordered:
+        for a, b in zip(names, names[1:]):
+            if stage.strict_order and values[a] >= values[b]:
+                return f"{a} {_num(values[a])} must be below {b} {_num(values[b])}"
+            if values[a] > values[b]:
+                return f"{a} {_num(values[a])} must not exceed {b} {_num(values[b])}"
     return None
 
 
@@ -125,7 +127,9 @@ class Params(Mapping):
     def to_document(self, *, relative_to: Path | None = None, name: str | None = None,
                     description: str | None = None) -> dict:
         """The preset document (JSON-ready). Template paths are made relative to the folder
-        ``relative_to`` when given, else written as held (absolute)."""
+        ``relative_to`` when given, else written as held (absolute). Parameters declared
+        ``required=False`` are left out while at their default, so presets written before they
+        existed stay as they are when saved again."""
         doc: dict[str, Any] = {"format": FORMAT, "version": VERSION}
         if name is not None:
             doc["name"] = name
@@ -136,7 +140,8 @@ class Params(Mapping):
             values = self._stages[stage.name]
             out = {"enabled": values["enabled"]}
             for p in stage.params:
-                out[p.name] = p.to_json(values[p.name], relative_to)
+                if p.required or values[p.name] != p.validate(p.default):
+                    out[p.name] = p.to_json(values[p.name], relative_to)
             stages[stage.name] = out
         doc["stages"] = stages
         return doc
@@ -232,10 +237,10 @@ def _validate_stages(stages: Any, source: str, base_dir: Path | None) -> dict[st
                 raise PresetError(f"{source}: {where}.{key}: unknown parameter (known: {', '.join(known)})")
         values = {}
         for param in (enabled_param(stage.name),) + stage.params:
-            if param.name not in given:
+            if param.name not in given and param.required:
                 raise PresetError(f"{source}: {where}.{param.name}: missing")
             try:
-                values[param.name] = param.validate(given[param.name])
+                values[param.name] = param.validate(given.get(param.name, param.default))
             except ValueError as error:
                 raise PresetError(f"{source}: {where}.{param.name}: {error}") from None
         if not stage.can_disable and not values["enabled"]:

@@ -64,7 +64,10 @@ class TemplateRef:
 class Param:
     """One parameter: where it lives (``stage``, ``name``), its ``kind`` (:data:`KINDS`), its
     ``default``, limits ``minimum`` / ``maximum`` (for ``morph_ops`` / ``templates`` the
-    maximum is the longest list), slider ``step``, ``unit`` and a one-line ``help``."""
+    maximum is the longest list), slider ``step``, ``unit`` and a one-line ``help``.
+    ``required=False`` marks a parameter added after presets were first written: a preset
+    without it loads with the default (every other parameter must be in a preset).
+    ``tunable=False`` keeps it out of :func:`search_space`."""
 
     stage: str
     name: str
@@ -77,6 +80,8 @@ class Param:
     help: str = ""
     choices: tuple | None = None
     integer: bool = False
+    required: bool = True
+    tunable: bool = True
 
     @property
     def path(self) -> str:
@@ -105,9 +110,9 @@ class Param:
 @dataclass(frozen=True)
 class Stage:
     """One stage of the chain: its ``name`` (the key in presets and ``--set`` paths), a
-    ``label`` for people, a ``help`` line and its ``params``. ``ordered`` names parameters whose
-    values must not decrease in the order given (``strict_order``: must increase, e.g.
-    ``danger_mm < medium_mm < safe_mm``).
+    ``label`` for people, a ``help`` line and its ``params``. ``ordered`` lists groups of
+    parameters whose values must not decrease in the order given (``strict_order``: must
+    increase, e.g. ``danger_mm < medium_mm < safe_mm``).
     ``default_enabled`` is whether the stage is on in :meth:`Params.defaults`."""
 
     name: str
@@ -116,7 +121,7 @@ class Stage:
     params: tuple[Param, ...]
     can_disable: bool = True
     default_enabled: bool = True
-    ordered: tuple[str, ...] = ()
+    ordered: tuple[tuple[str, ...], ...] = ()
     strict_order: bool = False
 
     def param(self, name: str) -> Param:
@@ -338,7 +343,7 @@ SCHEMA: tuple[Stage, ...] = (
                _p("l2_gradient", "bool", False,
                  help="Use the exact L2 gradient magnitude instead of |dx| + |dy|."),
            ],
-           ordered=("low_threshold", "high_threshold")),
+           ordered=(("low_threshold", "high_threshold"),)),
     _stage("morphology", "Morphology",
            "Ordered list of morphological operations that close the vessel contour.",
            [
@@ -405,16 +410,24 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Blob area range."),
                _p("min_circularity", "float", 0.5, 0.0, 1.0, 0.01,
                  help="Minimum circularity 4πA/P² (1 = disc)."),
+               _p("max_circularity", "float", 1.0, 0.0, 1.0, 0.01, required=False, tunable=False,
+                 help="Maximum circularity (inclusive; 1 = no upper limit)."),
                _p("min_convexity", "float", 0.6, 0.0, 1.0, 0.01,
                  help="Minimum convexity A / A(convex hull)."),
+               _p("max_convexity", "float", 1.0, 0.0, 1.0, 0.01, required=False, tunable=False,
+                 help="Maximum convexity (inclusive; 1 = no upper limit)."),
                _p("min_inertia", "float", 0.3, 0.0, 1.0, 0.01,
                  help="Minimum inertia ratio (1 = round, 0 = a line)."),
+               _p("max_inertia", "float", 1.0, 0.0, 1.0, 0.01, required=False, tunable=False,
+                 help="Maximum inertia ratio (inclusive; 1 = no upper limit)."),
                _p("min_repeatability", "int", 2, 1, 50, 1,
                  help="A blob must be found at this many thresholds (a depth of about "
                  "this x step gray levels)."),
                _p("min_score", "float", 0.0, 0.0, 1.0, 0.01,
                  help="Minimum void depth relative to its surroundings' level."),
-           ]),
+           ],
+           ordered=(("min_circularity", "max_circularity"), ("min_convexity", "max_convexity"),
+                    ("min_inertia", "max_inertia"))),
     _stage("grouping", "Grouping",
            "Candidates closer than a distance are one marker at their score-weighted centroid.",
            [
@@ -463,7 +476,7 @@ SCHEMA: tuple[Stage, ...] = (
                _p("safe_mm", "float", 4.0, 0.0, 50.0, 0.1, unit="mm",
                  help="At or above this distance: green."),
            ],
-           ordered=("danger_mm", "medium_mm", "safe_mm"), strict_order=True),
+           ordered=(("danger_mm", "medium_mm", "safe_mm"),), strict_order=True),
 )
 
 STAGE_NAMES: tuple[str, ...] = tuple(s.name for s in SCHEMA)
@@ -520,14 +533,15 @@ class SearchDim:
 
 
 def search_space(stages: tuple[str, ...] | None = None) -> tuple[SearchDim, ...]:
-    """The tunable parameters (kinds in :data:`TUNABLE_KINDS`), in chain order, with their
-    ranges and steps; ``stages`` restricts them to those stages. Stage on/off switches are
-    included as ``bool`` dimensions for stages that can be switched off."""
+    """The tunable parameters (kinds in :data:`TUNABLE_KINDS`, not declared
+    ``tunable=False``), in chain order, with their ranges and steps; ``stages`` restricts them
+    to those stages. Stage on/off switches are included as ``bool`` dimensions for stages that
+    can be switched off."""
     out = []
     for stage in SCHEMA:
         if stages is not None and stage.name not in stages:
             continue
         if stage.can_disable:
             out.append(SearchDim(f"{stage.name}.enabled", enabled_param(stage.name)))
-        out.extend(SearchDim(p.path, p) for p in stage.params if p.kind in TUNABLE_KINDS)
+        out.extend(SearchDim(p.path, p) for p in stage.params if p.kind in TUNABLE_KINDS and p.tunable)
     return tuple(out)

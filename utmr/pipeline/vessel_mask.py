@@ -34,6 +34,14 @@ def _pixel(seed_xy, shape) -> tuple[int, int]:
     return col, row
 
 
+def _filled(box: np.ndarray) -> np.ndarray:
+    """A 0/1 uint8 ``box`` with its holes filled (everything not 4-connected to the outside of
+    the box through zeros), as bool."""
+    padded = cv2.copyMakeBorder(box, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    cv2.floodFill(padded, None, (0, 0), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
+    return padded[1:-1, 1:-1] != 2
+
+
 def fill_holes(region: np.ndarray) -> np.ndarray:
     """``region`` (2-D, nonzero = inside) with every hole filled: the pixels not connected to
     the frame's outside through the complement (4-connected). Returns a bool array."""
@@ -43,11 +51,7 @@ def fill_holes(region: np.ndarray) -> np.ndarray:
     x, y, w, h = cv2.boundingRect(inside)
     if w == 0 or h == 0:
         return out
-    padded = np.zeros((h + 2, w + 2), dtype=np.uint8)
-    padded[1:-1, 1:-1] = inside[y:y + h, x:x + w] != 0
-    work = np.zeros((h + 4, w + 4), dtype=np.uint8)
-    cv2.floodFill(padded, work, (0, 0), 2, 0, 0, 4 | cv2.FLOODFILL_FIXED_RANGE)
-    out[y:y + h, x:x + w] = padded[1:-1, 1:-1] != 2
+    out[y:y + h, x:x + w] = _filled(inside[y:y + h, x:x + w])
     return out
 
 
@@ -58,13 +62,22 @@ def close_region(region: np.ndarray, size: int) -> np.ndarray:
     x, y, w, h = cv2.boundingRect(region)
     if w == 0:
         return region
-    rows, cols = region.shape
-    x0, y0 = max(0, x - size), max(0, y - size)
-    x1, y1 = min(cols, x + w + size), min(rows, y + h + size)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    x0, y0, x1, y1 = _grown_box((x, y, w, h), size, region.shape)
     out = np.zeros_like(region)
-    out[y0:y1, x0:x1] = cv2.morphologyEx(region[y0:y1, x0:x1], cv2.MORPH_CLOSE, kernel)
+    out[y0:y1, x0:x1] = _closed(region[y0:y1, x0:x1], size)
     return out
+
+
+def _grown_box(rect, margin: int, shape) -> tuple[int, int, int, int]:
+    """``rect`` (x, y, w, h) grown by ``margin`` px on every side and clipped to ``shape``, as
+    (x0, y0, x1, y1), ends excluded."""
+    x, y, w, h = rect
+    rows, cols = shape
+    return max(0, x - margin), max(0, y - margin), min(cols, x + w + margin), min(rows, y + h + margin)
+
+
+def _closed(box: np.ndarray, size: int) -> np.ndarray:
+    return cv2.morphologyEx(box, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
 
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
@@ -77,7 +90,8 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     ``connectivity`` is 4 or 8. ``close_px`` > 0 closes the filled region with an elliptic
     kernel of that size (px), which takes in notches where a marker void touches the wall;
     ``holes`` then fills holes in the result. Raises :class:`MaskError` (see the module
-    docstring).
+    docstring). The closing and the hole filling work on the fill's bounding box (grown by the
+    kernel size): nothing outside it can change.
     """
     if image.dtype != np.uint8 or image.ndim != 2:
         raise ValueError(f"flood_fill_mask needs a 2-D uint8 image, got {image.dtype} {image.shape}")
@@ -90,17 +104,19 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     ff = np.zeros((rows + 2, cols + 2), dtype=np.uint8)
     diff = 0 if edge_map else int(tolerance)
     flags = connectivity | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (1 << 8)
-    cv2.floodFill(image, ff, (col, row), 0, diff, diff, flags)
-    region = ff[1:-1, 1:-1]
-    if region[0].any() and region[-1].any() and region[:, 0].any() and region[:, -1].any():
+    rect = cv2.floodFill(image, ff, (col, row), 0, diff, diff, flags)[3]
+    if rect == (0, 0, cols, rows):
         raise MaskError(
             f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) reaches all four frame borders: "
             "the seed is outside every closed contour, or the contour is open"
         )
-    if close_px > 1:
-        region = close_region(region, int(close_px))
-    mask = fill_holes(region) if holes else region.view(bool)
-    area = int(np.count_nonzero(mask))
+    closing = int(close_px) if close_px > 1 else 0
+    x0, y0, x1, y1 = _grown_box(rect, closing, (rows, cols))
+    box = ff[1 + y0:1 + y1, 1 + x0:1 + x1]
+    if closing:
+        box = _closed(box, closing)
+    box = _filled(box) if holes else box.view(bool)
+    area = int(np.count_nonzero(box))
     if area < min_area_px:
         raise MaskError(f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) has only {area} px "
                         f"(minimum {min_area_px} px)")
@@ -110,6 +126,8 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
             f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) floods {100 * fraction:.0f} % of "
             f"the frame (limit {100 * max_area_fraction:.0f} %): the contour is not closed"
         )
+    mask = np.zeros((rows, cols), dtype=bool)
+    mask[y0:y1, x0:x1] = box
     return mask
 
 
@@ -141,6 +159,17 @@ def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold
 OUTSIDE_FILLS = ("zero", "mean", "edge")
 
 
+def _median(image: np.ndarray, where: np.ndarray) -> int:
+    """The median gray level of a uint8 ``image`` where ``where`` is nonzero (the mean of the
+    two middle values, rounded down, for an even count; 0 if nowhere), from its histogram."""
+    cumulative = cv2.calcHist([image], [0], where, [256], [0, 256]).ravel().cumsum()
+    n = int(cumulative[-1])
+    if n == 0:
+        return 0
+    low, high = np.searchsorted(cumulative, [(n - 1) // 2, n // 2], side="right")
+    return (int(low) + int(high)) // 2
+
+
 def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") -> np.ndarray:
     """``image`` inside ``mask``; outside it 0 (``outside="zero"``), the mean gray level inside
     the mask (``"mean"``) or the median gray level of the mask's edge pixels, those with a
@@ -154,8 +183,8 @@ def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") ->
     elif outside == "edge":
         x, y, w, h = cv2.boundingRect(m)
         box = m[y:y + h, x:x + w]
-        rim = box > cv2.erode(box, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        fill = int(np.median(image[y:y + h, x:x + w][rim])) if rim.any() else 0
+        rim = cv2.compare(box, cv2.erode(box, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0), cv2.CMP_GT)
+        fill = _median(image[y:y + h, x:x + w], rim)
     else:
         raise ValueError(f"outside must be one of {', '.join(OUTSIDE_FILLS)}, got {outside!r}")
     out = np.full_like(image, fill)
