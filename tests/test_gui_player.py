@@ -10,12 +10,14 @@ import pytest
 from PyQt5.QtCore import QPoint, Qt
 
 from utmr.gui import dialogs
+from utmr.gui.app import phantom_preset
 from utmr.gui.latest import ChainReply
 from utmr.gui.main_window import MainWindow
 from utmr.gui.settings import Settings
 from utmr.phantom import generate_phantom
 from utmr.pipeline.result import IMAGE_NAMES
 from utmr.points import check_matches_scan, load_points
+from utmr.resources import preset_path
 
 WAIT_MS = 10_000
 
@@ -46,6 +48,7 @@ def window(qtbot, tmp_path, monkeypatch):
 @pytest.fixture
 def player(window, qtbot):
     page = window.page("player")
+    page.apply_preset(*phantom_preset())  # as `utmr` starts
     with qtbot.waitSignal(page.rendered, timeout=WAIT_MS):
         window.session.set_scan(phantom().to_scan())
     window.show_page("player")
@@ -170,7 +173,8 @@ def test_click_on_the_image_sets_the_seed(player, window, qtbot):
 
 def test_drag_a_box_cuts_a_template(player, window, qtbot):
     settle(player, qtbot)
-    mx, my = phantom().truth[0].markers_xy[0]
+    mask = player.reply.result.mask
+    mx, my = next(xy for xy in phantom().truth[0].markers_xy if mask[int(round(xy[1])), int(round(xy[0]))])
     view = player.processedView
     view.setFocus()
     qtbot.keyClick(view, Qt.Key_T)
@@ -182,11 +186,15 @@ def test_drag_a_box_cuts_a_template(player, window, qtbot):
     qtbot.mouseRelease(view.viewport(), Qt.LeftButton, pos=end)
     refs = window.session.params.get("templates.templates")
     assert len(refs) == 1
+    if not window.session.params.enabled("templates"):
+        qtbot.mouseClick(player.panel.widget_for("templates.enabled"), Qt.LeftButton)
+    assert window.session.params.enabled("templates")
     assert refs[0].size == 9 and refs[0].center == pytest.approx((mx, my), abs=0.6)
     editor = player.panel.editors["templates.templates"]
     assert len(editor.thumbnails) == 1
     qtbot.waitUntil(lambda: "templates" not in player.reply.result.reasons, timeout=WAIT_MS)
-    assert len(player.reply.result.template_candidates) >= 1
+    found = player.reply.result.template_candidates.xy
+    assert len(found) and np.hypot(*(found - [mx, my]).T).min() < 1.5  # the template finds its marker
     editor.delete_buttons[0].click()
     assert window.session.params.get("templates.templates") == ()
 
@@ -291,6 +299,9 @@ def test_status_bar_shows_the_value_under_the_cursor(player, window, qtbot):
 
 def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_dir):
     player = window.page("player")
+    kcl = preset_path("kcl")
+    if kcl.is_file():
+        assert player.load_preset_file(kcl)
     rendered = []
     player.rendered.connect(rendered.append)
     window.open_scan(kcl_series)
@@ -301,6 +312,8 @@ def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_d
     player.seek(5)
     settle(player, qtbot)
     assert player.reply.request.frame == 5
+    player.seek(0)  # the markers are in the early frames
+    settle(player, qtbot)
     window.grab().save(str(screenshot_dir / "player_real.png"))
     assert window.settings.recent_scans()[0] == str(kcl_series.resolve())
 

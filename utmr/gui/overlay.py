@@ -117,8 +117,8 @@ class Measurements:
         """The numbers as short lines of text for people."""
         out = [f"{self.n_markers} marker{'s' if self.n_markers != 1 else ''}"]
         if self.min_distance_mm is not None and self.min_xy is not None:
-            out.append(f"min wall distance {self.min_distance_mm:.2f} mm at x {self.min_xy[0]:.1f}, "
-                       f"y {self.min_xy[1]:.1f}")
+            out.append(f"min wall distance {self.min_distance_mm:.2f} mm at ({self.min_xy[0]:.1f}, "
+                       f"{self.min_xy[1]:.1f})")
         else:
             out.append("min wall distance: -")
         out.append(f"tip angle {self.tip_angle_deg:.1f} deg" if self.tip_angle_deg is not None else "tip angle: -")

@@ -472,7 +472,7 @@ class PlayerPage(QWidget):
 
     def _show_readouts(self, result: FrameResult, reply: ChainReply) -> None:
         lines = measurements(result).lines()
-        seed = ("seed " + (f"x {result.seed_xy[0]:.1f}, y {result.seed_xy[1]:.1f} ({result.seed_source})"
+        seed = ("seed " + (f"({result.seed_xy[0]:.1f}, {result.seed_xy[1]:.1f}) {result.seed_source}"
                            if result.seed_xy is not None else "none"))
         why = reason_summary(result.reasons)
         html = "<b>" + "<br>".join(lines) + "</b><br>" + seed
@@ -657,9 +657,9 @@ class PlayerPage(QWidget):
 
     def _preset_changed(self) -> None:
         path = self.session.preset_path
-        where = f" ({path})" if path is not None else " (built in)"
+        where = f" ({path.name})" if path is not None else " (schema defaults)"
         self.presetLabel.setText(f"Parameters: <b>{self.session.preset_title()}</b>{where}")
-        self.presetLabel.setToolTip(str(path) if path else "built-in defaults")
+        self.presetLabel.setToolTip(str(path) if path else "the schema's default values")
         self.revertPresetButton.setEnabled(self.session.modified)
 
     def apply_preset(self, params: Params, path: Path | None, name: str) -> None:
