@@ -1,8 +1,9 @@
 """How fast the workbench's player really is, with every stage of the chain on.
 
-Opens the real main window offscreen, loads a scan, switches every stage on (the second pass
-with its filter, and template matching with a template cut from the scan), shows the final
-overlay and measures:
+Opens the real main window offscreen, loads a scan with its shipped preset (``kcl`` for the shared
+series, ``phantom`` for the phantom; ``--preset`` for another), switches every stage on (the
+second pass with its filter too; a template is cut from the scan if the preset has none), shows
+the final overlay and measures:
 
 - sustained fps: the player plays at 8x of 120 fps (far more than it can show), in "skip frames"
   and in "show every frame" mode; the rate is the median of the frames presented per second
@@ -11,8 +12,9 @@ overlay and measures:
   is moved and the time until the processed view is redrawn is taken, 30 times;
 - the chain alone on the same frames (no GUI), for comparison.
 
-Usage: ``python benchmarks/player_fps.py [SCAN] [--seconds 6]`` (default: the shared real series
-../shared/data/kcl_tse_wire if present, else the built-in phantom). Prints medians.
+Usage: ``python benchmarks/player_fps.py [SCAN] [--preset FILE] [--phantom] [--seconds 6]``
+(default: the shared real series ../shared/data/kcl_tse_wire if present, else the built-in
+phantom). Prints medians.
 """
 
 from __future__ import annotations
@@ -33,8 +35,9 @@ from PyQt5.QtWidgets import QApplication  # noqa: E402
 from utmr.gui.main_window import MainWindow  # noqa: E402
 from utmr.gui.settings import Settings  # noqa: E402
 from utmr.pipeline.chain import Chain  # noqa: E402
-from utmr.pipeline.params import Params  # noqa: E402
+from utmr.pipeline.params import Params, load_preset  # noqa: E402
 from utmr.pipeline.schema import SCHEMA  # noqa: E402
+from utmr.resources import preset_path  # noqa: E402
 from utmr.scan import read_scan  # noqa: E402
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "kcl_tse_wire"
@@ -121,15 +124,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scan", nargs="?", help="scan to play (default: the shared real series, else the phantom)")
     parser.add_argument("--seconds", type=float, default=6.0, help="playing time per mode (s)")
+    parser.add_argument("--preset", help="preset to start from (default: kcl or phantom, as shipped)")
+    parser.add_argument("--phantom", action="store_true", help="play the built-in phantom")
     args = parser.parse_args(argv)
     if args.scan:
-        scan = read_scan(args.scan)
-    elif SHARED.is_dir():
-        scan = read_scan(SHARED)
+        scan, preset = read_scan(args.scan), None
+    elif SHARED.is_dir() and not args.phantom:
+        scan, preset = read_scan(SHARED), preset_path("kcl")
     else:
         from utmr.gui.app import phantom_scan
 
-        scan = phantom_scan()
+        scan, preset = phantom_scan(), preset_path("phantom")
+    preset = Path(args.preset) if args.preset else preset
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     folder = tempfile.mkdtemp(prefix="utmr-bench-")
@@ -137,12 +143,15 @@ def main(argv: list[str] | None = None) -> int:
     window.resize(1500, 950)
     window.show()
     player = window.page("player")
+    if preset is not None and preset.is_file():
+        player.apply_preset(load_preset(preset), preset, preset.stem)
     params = every_stage_on(window.session.params)
     window.session.set_params(params)
     window.session.set_scan(scan)
     wait_idle(app, player)
-    x, y = dark_spot(scan, params)
-    player.cut_template_box(x - 4.5, y - 4.5, x + 4.5, y + 4.5)
+    if not params.get("templates.templates"):
+        x, y = dark_spot(scan, params)
+        player.cut_template_box(x - 4.5, y - 4.5, x + 4.5, y + 4.5)
     wait_idle(app, player)
     params = window.session.params
     player.set_stage("overlay")
@@ -152,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     off = [s for s in SCHEMA if s.can_disable and not params.enabled(s.name)]
     templates = len(params.get("templates.templates"))
 
-    print(f"scan: {scan.name} ({scan.n_frames} frames, {scan.image_size[0]} x {scan.image_size[1]} px)")
+    print(f"scan: {scan.name} ({scan.n_frames} frames, {scan.image_size[0]} x {scan.image_size[1]} px); "
+          f"preset: {window.session.preset_name}")
     print(f"stages on: {sum(params.enabled(s.name) for s in SCHEMA)} of {len(SCHEMA)}"
           f"{' (off: ' + ', '.join(s.name for s in off) + ')' if off else ''}; templates: {templates}; "
           f"view: final overlay")
