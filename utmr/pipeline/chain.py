@@ -165,7 +165,7 @@ class Chain:
         step("second_pass", ("mask",), None, lambda: self._second_pass(p, outs["mask"].value))
         template_state = self._template_state(p) if p.enabled("templates") else None
         step("templates", ("second_pass", "mask"), template_state,
-             lambda: self._match(p, outs["second_pass"].value, outs["mask"].value))
+             lambda: self._match(p, outs["second_pass"].value, outs["mask"].value, template_state))
         step("blobs", ("second_pass", "mask"), None,
              lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
         step("grouping", ("templates", "blobs"), spacing, lambda: self._grouping(p, outs, spacing))
@@ -261,9 +261,10 @@ class Chain:
                 state.append((ref.path, None, None))
         return tuple(state)
 
-    def _template_images(self, p: Params) -> tuple[list[np.ndarray], list[str]]:
+    def _template_images(self, p: Params, states: tuple) -> tuple[list[np.ndarray], list[str]]:
         images, problems = [], []
-        for index, (ref, state) in enumerate(zip(p["templates"]["templates"], self._template_state(p))):
+        for index, state in enumerate(states):
+            ref = p["templates"]["templates"][index]
             if state not in self._templates:
                 try:
                     self._templates[state] = markers.load_template(ref.path)
@@ -286,14 +287,14 @@ class Chain:
         keep = mask[iy, ix]
         return markers.Candidates(c.xy[keep], c.score[keep], c.source[keep], c.size_px[keep])
 
-    def _match(self, p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
+    def _match(self, p: Params, image: np.ndarray, m: _MaskOut, states: tuple | None) -> _Out:
         if not p.enabled("templates"):
             return _Out(markers.Candidates.empty(), OFF)
         if not p["templates"]["templates"]:
             return _Out(markers.Candidates.empty(), "no templates in the parameters")
         if p.enabled("mask") and m.mask is None:
             return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
-        images, problems = self._template_images(p)
+        images, problems = self._template_images(p, states)
         if not images:
             return _Out(markers.Candidates.empty(), "; ".join(problems))
         roi = None
@@ -357,7 +358,9 @@ class Chain:
         except ValueError as error:
             return _Out(_WireOut(None, selected), str(error))
         on_path = selected[fitted.order]
-        return _Out(_WireOut(fitted, np.concatenate([on_path, np.setdiff1d(selected, on_path)])))
+        off_path = np.ones(len(found.xy), bool)
+        off_path[on_path] = False
+        return _Out(_WireOut(fitted, np.concatenate([on_path, selected[off_path[selected]]])))
 
     @staticmethod
     def _walls(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:

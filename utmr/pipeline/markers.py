@@ -98,31 +98,12 @@ def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
     return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
 
 
-def _template_void_diameter(template: np.ndarray) -> float:
-    """Diameter in px of the disc with the area of the template's darker-than-midway pixels."""
-    t = template.astype(np.float64)
-    lo, hi = float(t.min()), float(t.max())
-    area = np.count_nonzero(t < 0.5 * (lo + hi))
-    return float(2.0 * np.sqrt(area / np.pi))
-
-
 def _parabola_vertex(left: np.ndarray, centre: np.ndarray, right: np.ndarray, valid: np.ndarray):
     """Offset in [-0.5, 0.5] of the vertex of the parabola through three equally spaced values."""
     curv = left - 2.0 * centre + right
     ok = valid & (curv < 0)
     off = 0.5 * (left - right) / np.where(ok, curv, -1.0)
-    return np.clip(np.where(ok, off, 0.0), -0.5, 0.5)
-
-
-def _parabolic_offsets(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sub-pixel (dx, dy) of the peaks (ys, xs) of ``r`` (0 on the border of ``r``)."""
-    h, w = r.shape
-    c = r[ys, xs]
-    xl, xr = np.maximum(xs - 1, 0), np.minimum(xs + 1, w - 1)
-    yl, yr = np.maximum(ys - 1, 0), np.minimum(ys + 1, h - 1)
-    dx = _parabola_vertex(r[ys, xl], c, r[ys, xr], (xs > 0) & (xs < w - 1))
-    dy = _parabola_vertex(r[yl, xs], c, r[yr, xs], (ys > 0) & (ys < h - 1))
-    return dx, dy
+    return np.minimum(np.maximum(np.where(ok, off, 0.0), -0.5), 0.5)
 
 
 def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarray:
@@ -182,21 +163,22 @@ def match_templates(
     template's dark void. With ``refine``, each position is then moved to the centroid of the
     void under it (:func:`refine_dark_centroid` with that size and ``mask``, the lumen, if
     given), so that the result no longer depends on how well the template was centred when it
-    was cut; the score stays the correlation.
+    was cut; the score stays the correlation. (The templates' correlation maps are searched
+    for peaks together, stacked one above the other with a row of -inf between them.)
     """
     img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError(f"image must be 2-D, got shape {img.shape}")
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
-    found = []
+    maps = []  # (template index, correlation map, image x and y of the map's [0, 0], void size)
     stats: dict = {}
     crops: dict = {}
     for index, template in enumerate(templates):
         t = np.asarray(template)
         if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
             raise ValueError(f"template {index}: sides must be odd, got shape {t.shape}")
-        t = t.astype(np.float32, copy=False)
-        if float(t.max()) == float(t.min()):
+        lo, hi = float(t.min()), float(t.max())
+        if hi == lo:
             raise ValueError(f"template {index} is flat (all pixels equal)")
         hy, hx = t.shape[0] // 2, t.shape[1] // 2
         cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
@@ -206,28 +188,39 @@ def match_templates(
         crop = crops.get((hx, hy))
         if crop is None:
             crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
-        r = _ncc(crop, t, stats)
-        peaks = (r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold)
-        flat = np.flatnonzero(peaks)
-        if flat.size == 0:
-            continue
-        ys, xs = np.divmod(flat, r.shape[1])
-        dx, dy = _parabolic_offsets(r, ys, xs)
-        px = cx0 + hx + xs + dx
-        py = cy0 + hy + ys + dy
-        inside = (px >= x0 - 0.5) & (px < x1 - 0.5) & (py >= y0 - 0.5) & (py < y1 - 0.5)
-        n = int(inside.sum())
-        found.append(
-            Candidates(
-                xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
-                score=np.clip(r[ys, xs][inside].astype(np.float64), -1.0, 1.0),
-                source=np.full(n, index, int),
-                size_px=np.full(n, _template_void_diameter(t)),
-            )
-        )
-    if not found:
+        diameter = 2.0 * np.sqrt(np.count_nonzero(t < 0.5 * (lo + hi)) / np.pi)
+        maps.append((index, _ncc(crop, t.astype(np.float32, copy=False), stats), cx0 + hx, cy0 + hy, diameter))
+    if not maps:
         return Candidates.empty()
-    out = Candidates.concat(*found)
+    heights = np.array([m[1].shape[0] for m in maps])
+    widths = np.array([m[1].shape[1] for m in maps])
+    tops = np.concatenate([[0], np.cumsum(heights + 1)[:-1]])
+    if len(maps) == 1:
+        r = maps[0][1]
+    else:
+        r = np.full((int(tops[-1] + heights[-1]), int(widths.max())), -np.inf, np.float32)
+        for (_, m, _, _, _), top in zip(maps, tops):
+            r[top:top + m.shape[0], : m.shape[1]] = m
+    flat = np.flatnonzero((r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold))
+    if flat.size == 0:
+        return Candidates.empty()
+    ys, xs = np.divmod(flat, r.shape[1])
+    which = np.searchsorted(tops, ys, side="right") - 1
+    top, h, w = tops[which], heights[which], widths[which]
+    c = r[ys, xs]
+    dx = _parabola_vertex(r[ys, np.maximum(xs - 1, 0)], c, r[ys, np.minimum(xs + 1, w - 1)], (xs > 0) & (xs < w - 1))
+    dy = _parabola_vertex(r[np.maximum(ys - 1, top), xs], c, r[np.minimum(ys + 1, top + h - 1), xs],
+                          (ys > top) & (ys < top + h - 1))
+    px = np.array([m[2] for m in maps])[which] + xs + dx
+    py = np.array([m[3] for m in maps])[which] + (ys - top) + dy
+    inside = (px >= x0 - 0.5) & (px < x1 - 0.5) & (py >= y0 - 0.5) & (py < y1 - 0.5)
+    which = which[inside]
+    out = Candidates(
+        xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
+        score=np.clip(c[inside].astype(np.float64), -1.0, 1.0),
+        source=np.array([m[0] for m in maps])[which],
+        size_px=np.array([m[4] for m in maps], np.float64)[which],
+    )
     if refine and len(out):
         m = None if mask is None else np.asarray(mask, bool)
         xy, _, _ = _refine(np.asarray(image), out.xy, 0.5 * out.size_px[:, None], m, 2)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import splev, splprep
+from scipy.spatial.distance import cdist
 
 SIZE_RATIO = 1.2
 MAX_AHEAD_OF_TIP = 2
@@ -62,22 +63,24 @@ class Wire:
 
 def _minimum_spanning_tree(dist: list[list[float]]) -> list[list[int]]:
     """Neighbour lists of the minimum spanning tree of a dense distance matrix (Prim, O(m^2)
-    plain Python: markers are few)."""
+    plain Python: markers are few). Nodes outside the tree are kept in index order with their
+    distance to it, so ties go to the lowest index."""
     m = len(dist)
     neighbours: list[list[int]] = [[] for _ in range(m)]
-    best = list(dist[0])
-    parent = [0] * m
-    todo = set(range(1, m))
-    while todo:
-        j = min(todo, key=best.__getitem__)
-        todo.discard(j)
-        neighbours[j].append(parent[j])
-        neighbours[parent[j]].append(j)
+    rest = list(range(1, m))
+    best = dist[0][1:]
+    parent = [0] * (m - 1)
+    while rest:
+        k = best.index(min(best))
+        j, pj = rest.pop(k), parent.pop(k)
+        del best[k]
+        neighbours[j].append(pj)
+        neighbours[pj].append(j)
         row = dist[j]
-        for i in todo:
-            if row[i] < best[i]:
-                best[i] = row[i]
-                parent[i] = j
+        for k, i in enumerate(rest):
+            if row[i] < best[k]:
+                best[k] = row[i]
+                parent[k] = j
     return neighbours
 
 
@@ -99,8 +102,7 @@ def _tree_distances(neighbours: list[list[int]], dist: list[list[float]], start:
 
 def _longest_tree_path(points: np.ndarray) -> np.ndarray:
     """Indices of the points along the diameter of their Euclidean minimum spanning tree."""
-    diff = points[:, None, :] - points[None, :, :]
-    dist = np.sqrt((diff * diff).sum(axis=-1)).tolist()
+    dist = cdist(points, points).tolist()
     neighbours = _minimum_spanning_tree(dist)
     from_first, _ = _tree_distances(neighbours, dist, 0)
     a = max(range(len(from_first)), key=from_first.__getitem__)
