@@ -122,7 +122,6 @@ def link_views(a: ImageView, b: ImageView) -> None:
 class PlayerPage(QWidget):
     """Player, processed views, parameter panel, presets and whole-scan runs."""
 
-    title = "Player & processing"
     stage_changed = pyqtSignal(str)
     rendered = pyqtSignal(int)
     """Emitted with the frame index each time a processed result is drawn."""
@@ -515,13 +514,14 @@ class PlayerPage(QWidget):
             self._update_controls()
 
     def faster(self) -> None:
-        self._set_speed_index(min(self.speedCombo.currentIndex() + 1, len(SPEEDS) - 1))
+        """The next speed up (stays at 8x)."""
+        if self.playback is not None:
+            self.speedCombo.setCurrentIndex(SPEEDS.index(self.playback.faster(time.monotonic())))
 
     def slower(self) -> None:
-        self._set_speed_index(max(self.speedCombo.currentIndex() - 1, 0))
-
-    def _set_speed_index(self, index: int) -> None:
-        self.speedCombo.setCurrentIndex(index)
+        """The next speed down (stays at 0.25x)."""
+        if self.playback is not None:
+            self.speedCombo.setCurrentIndex(SPEEDS.index(self.playback.slower(time.monotonic())))
 
     def _speed_chosen(self, _index: int) -> None:
         if self.playback is not None:
