@@ -31,7 +31,6 @@ def default_output_folder(source: Path) -> Path:
 class ConverterPage(QWidget):
     """DICOM folder / output folder choosers, header table, frame rate, bit depth, convert."""
 
-
     def __init__(self, session: Session, settings: Settings, parent: QWidget | None = None):
         super().__init__(parent)
         uic.loadUi(str(ui_path("converter_page")), self)
