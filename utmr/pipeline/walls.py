@@ -78,51 +78,44 @@ def _sample(mask_u8: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return cv2.remap(mask_u8, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
-def _sample_rays(mask_u8: np.ndarray, px, py, dx, dy, radii: np.ndarray) -> np.ndarray:
-    """Values (uint8, shape of ``radii``) of the mask at ``(px, py) + radii * (dx, dy)`` (all
-    float32, broadcast against ``radii``). The samples go to ``cv2.remap`` as one long row:
-    remap is slow on maps with short rows."""
-    x = dx * radii + px
-    y = dy * radii + py
-    return _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(radii.shape)
+_FEW_RAYS = 600
+_FEW_RAYS_WINDOW_PX = 16.0
 
 
-_SAFE_MARGIN_PX = 16
-
-
-def _safe_radius(mask_u8: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Per point, a radius (px, float32) within which every sample of every ray surely lies
+def _safe_start(mask_u8: np.ndarray, pts: np.ndarray, step: float) -> np.ndarray:
+    """Per point, the number of a sample up to which every sample of every ray surely lies
     inside the lumen (all four pixels of its bilinear cell do): from the Chebyshev distance
     ``d`` of the point's pixel to the nearest background pixel (outside the image is
     background), a sample at radius ``r`` only reads pixels within ``r + 1.52`` px of that
-    pixel (half a pixel to the point, the cell, remap's 1/32 px rounding), so ``d - 2``. The
-    distance is taken in the points' bounding box grown by :data:`_SAFE_MARGIN_PX` with
-    everything beyond it counted as background, which can only make it smaller (safer)."""
-    h, w = mask_u8.shape
-    ix = np.floor(pts[:, 0] + 0.5).astype(np.intp)
-    iy = np.floor(pts[:, 1] + 0.5).astype(np.intp)
-    x0, x1 = max(int(ix.min()) - _SAFE_MARGIN_PX, 0), min(int(ix.max()) + _SAFE_MARGIN_PX + 1, w)
-    y0, y1 = max(int(iy.min()) - _SAFE_MARGIN_PX, 0), min(int(iy.max()) + _SAFE_MARGIN_PX + 1, h)
-    if x1 <= x0 or y1 <= y0:
-        return np.zeros(len(pts), np.float32)
-    box = cv2.copyMakeBorder(mask_u8[y0:y1, x0:x1], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    pixel (half a pixel to the point, the cell, remap's 1/32 px rounding), so radii up to
+    ``d - 2`` are safe."""
+    x, y, w, h = cv2.boundingRect(mask_u8)
+    if w == 0:
+        return np.zeros(len(pts), np.intp)
+    box = cv2.copyMakeBorder(mask_u8[y:y + h, x:x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
     dist = cv2.distanceTransform(box, cv2.DIST_C, 3)
-    col, row = ix - (x0 - 1), iy - (y0 - 1)
-    bw = x1 - x0 + 2
-    ok = (col >= 0) & (col < bw) & (row >= 0) & (row < y1 - y0 + 2)
-    d = dist.ravel()[np.where(ok, row * bw + col, 0)]
-    return np.where(ok, d - 2.0, 0.0).astype(np.float32)
+    # points outside the box land on its ring of background, distance 0
+    ij = np.minimum(np.maximum(np.floor(pts + 0.5).astype(np.intp) - (x - 1, y - 1), 0), (w + 1, h + 1))
+    return (np.maximum(dist[ij[:, 1], ij[:, 0]] - 2.0, 0.0) // step).astype(np.intp)
+
+
+def _crossing(r_in, r_out, v_in, v_out) -> np.ndarray:
+    """Radius (px, float64) where the mask's 0.5 level lies between a sample at ``r_in``
+    (value ``v_in``, inside) and the next at ``r_out`` (``v_out``, outside): linear."""
+    vi = v_in.astype(np.float64)
+    vo = v_out.astype(np.float64)
+    return r_in + (vi - 127.5) / np.maximum(vi - vo, 1e-12) * (r_out - r_in)
 
 
 @functools.lru_cache(maxsize=32)
 def _ray_table(n_angles: int, row: float, col: float):
     """Ray directions (n_angles, 2) [dx, dy] (float64; angle ``i * 360 / n_angles`` degrees,
-    counter-clockwise on screen from +x), mm per px along each, and dx, dy as float32.
-    Cached; read-only."""
+    counter-clockwise on screen from +x), mm per px along each, and dx, dy as float32 of shape
+    (n_angles, 1). Cached; read-only."""
     angles = np.arange(n_angles) * (2.0 * np.pi / n_angles)
     dirs = np.column_stack([np.cos(angles), -np.sin(angles)])
     mm_per_px = np.hypot(dirs[:, 0] * col, dirs[:, 1] * row)
-    dx, dy = dirs.T.astype(np.float32)
+    dx, dy = dirs.T.astype(np.float32)[:, :, None]
     for a in (dirs, mm_per_px, dx, dy):
         a.setflags(write=False)
     return dirs, mm_per_px, dx, dy
@@ -149,10 +142,12 @@ def sparse_ray_distance(
 
     Only the samples that can change the answer are taken, so the work follows the vessel's
     width, not the image's: samples that surely lie inside the lumen (see
-    :func:`_safe_radius`) are skipped; every ray is sampled over a window of ``window_px`` px
+    :func:`_safe_start`) are skipped; every ray is sampled over a window of ``window_px`` px
     beyond them, which usually holds the nearest crossings; then each ray without a crossing
     is sampled further only as far as it would have to cross to beat its point's best one.
-    The result is the same as sampling every ray from its point to ``max_radius_px``.
+    (With at most :data:`_FEW_RAYS` rays nothing is skipped, which would cost more than it
+    saves, and the window is :data:`_FEW_RAYS_WINDOW_PX` px long.) The result is the same as
+    sampling every ray from its point to ``max_radius_px``.
     """
     m, pts, row, col = _check(mask, points_xy, spacing_mm)
     if n_angles < 1 or step_px <= 0:
@@ -165,65 +160,63 @@ def sparse_ray_distance(
     dirs, mm_per_px, dx, dy = _ray_table(int(n_angles), row, col)
     mask_u8 = m.view(np.uint8) * np.uint8(255)
     pxy = pts.T.astype(np.float32)
-    px, py = pxy
     inside = _sample(mask_u8, pxy[:1], pxy[1:])[0] >= _LEVEL
-    hit_r = np.full(k * n_angles, np.inf)  # by ray: point * n_angles + angle
-    best_mm = np.where(inside, np.inf, 0.0)
-
-    def record(ray, r_in, r_out, v_in, v_out) -> None:
-        """Crossings of ``ray`` between samples at ``r_in`` (value ``v_in``, the last inside)
-        and ``r_out`` (``v_out``, the first outside)."""
-        vi = v_in.astype(np.float64)
-        vo = v_out.astype(np.float64)
-        rh = r_in + (vi - 127.5) / np.maximum(vi - vo, 1e-12) * (r_out - r_in)
-        hit_r[ray] = rh
-        pi, ai = np.divmod(ray, n_angles)
-        np.minimum.at(best_mm, pi, rh * mm_per_px[ai])
-
     inner = np.flatnonzero(inside)
-    if len(inner):
-        # The window: sample numbers first .. first + n of every ray of every inner point.
+    every = len(inner) == k
+    q = pxy if every else pxy[:, inner]
+    # Window: samples first .. first + n of every ray of every inner point, as (point, ray, sample).
+    if len(inner) * n_angles > _FEW_RAYS:
         n = max(int(np.ceil(window_px / step_px)), 1)
-        first = np.floor(np.maximum(_safe_radius(mask_u8, pts[inner]), 0.0) / step).astype(np.intp)
-        pi = np.repeat(inner, n_angles)
-        ray = np.arange(len(pi)) % n_angles + pi * n_angles
-        ai = ray - pi * n_angles
-        number = np.minimum(np.repeat(first, n_angles)[:, None] + np.arange(n + 1), last)
-        radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
-        v = _sample_rays(mask_u8, px[pi][:, None], py[pi][:, None], dx[ai][:, None], dy[ai][:, None], radii)
-        below = v < _LEVEL
-        at = np.arange(0, below.size, n + 1) + below.argmax(axis=1)
-        hit = below.ravel()[at]
-        j = at[hit]
-        radii, v = radii.ravel(), v.ravel()
-        record(ray[hit], radii[j - 1], radii[j], v[j - 1], v[j])
-        # Beyond the window, only as far as a crossing would have to be to beat the best one.
-        end = number[:, -1]
-        limit = np.minimum(np.ceil(best_mm[pi] / mm_per_px[ai] / step_px), last)
-        more = np.flatnonzero((limit > end) & ~hit)
-        if len(more):
-            ray, end, pi, ai = ray[more], end[more], pi[more], ai[more]
-            count = limit[more].astype(np.intp) - end + 1
-            start = np.cumsum(count) - count
-            number = np.arange(int(count.sum())) - np.repeat(start - end, count)
-            radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
-            v = _sample_rays(mask_u8, np.repeat(px[pi], count), np.repeat(py[pi], count), np.repeat(dx[ai], count),
-                             np.repeat(dy[ai], count), radii)
-            outside = np.flatnonzero(v < _LEVEL)
-            if len(outside):
-                j = outside[np.minimum(np.searchsorted(outside, start), len(outside) - 1)]
-                hit = (j >= start) & (j < start + count)
-                j = j[hit]
-                record(ray[hit], radii[j - 1], radii[j], v[j - 1], v[j])
-    hit_r = hit_r.reshape(k, n_angles)
-    hit_r[np.isinf(hit_r) & inside[:, None]] = r_max
-    ray = np.argmin(hit_r * mm_per_px, axis=1) if k else np.zeros(0, np.intp)
-    dist_px = np.where(inside, hit_r[np.arange(k), ray], 0.0) if k else np.zeros(0)
+        first = _safe_start(mask_u8, pts if every else pts[inner], step_px)[:, None, None]
+    else:
+        n = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
+        first = np.zeros((len(inner), 1, 1), np.intp)
+    number = np.minimum(first + np.arange(n + 1), last)
+    radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
+    x = dx * radii + q[0][:, None, None]
+    y = dy * radii + q[1][:, None, None]
+    v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
+    below = v < _LEVEL
+    j = below.argmax(axis=2)  # the first sample outside, by (inner point, ray)
+    ni, size = len(q[0]), n + 1
+    at = j + np.arange(0, ni * n_angles * size, size).reshape(ni, n_angles)  # in v, flattened
+    ar = j + np.arange(0, ni * size, size)[:, None]  # in radii, flattened
+    v, radii = v.ravel(), radii.ravel()
+    crossed = below.ravel()[at]
+    hit = np.where(crossed, _crossing(radii[ar - 1], radii[ar], v[at - 1], v[at]), np.inf)  # crossing radius px
+    # Beyond the window, only as far as a crossing would have to be to beat the best one.
+    limit = np.minimum(np.ceil((hit * mm_per_px).min(axis=1)[:, None] / mm_per_px / step_px), last)
+    end = number[:, :, -1]
+    more = np.flatnonzero((limit > end) & ~crossed)
+    if len(more):
+        pi, ai = np.divmod(more, n_angles)
+        end = end[pi, 0]
+        count = limit.ravel()[more].astype(np.intp) - end + 1
+        start = np.cumsum(count) - count
+        radii = np.minimum((np.arange(int(count.sum())) - np.repeat(start - end, count)).astype(np.float32) * step,
+                           np.float32(r_max))
+        x = np.repeat(dx[ai, 0], count) * radii + np.repeat(q[0][pi], count)
+        y = np.repeat(dy[ai, 0], count) * radii + np.repeat(q[1][pi], count)
+        v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(-1)
+        outside = np.flatnonzero(v < _LEVEL)
+        if len(outside):
+            j = outside[np.minimum(np.searchsorted(outside, start), len(outside) - 1)]
+            got = (j >= start) & (j < start + count)
+            j = j[got]
+            hit.ravel()[more[got]] = _crossing(radii[j - 1], radii[j], v[j - 1], v[j])
+    hit[np.isinf(hit)] = r_max
+    best = np.argmin(hit * mm_per_px, axis=1)
+    dist_in = hit[np.arange(len(best)), best]
+    if every:
+        dist_px, ray = dist_in, best
+    else:
+        dist_px, ray = np.zeros(k), np.full(k, -1, np.intp)
+        dist_px[inner], ray[inner] = dist_in, best
     return WallDistance(
         distance_px=dist_px,
-        distance_mm=dist_px * mm_per_px[ray],
+        distance_mm=dist_px * mm_per_px[ray],  # points outside: 0 (ray -1 takes any factor)
         wall_xy=pts + dist_px[:, None] * dirs[ray],
-        ray_index=np.where(inside, ray, -1).astype(int),
+        ray_index=ray.astype(int),
     )
 
 
