@@ -94,6 +94,13 @@ class _WallsOut:
     min_index: int | None
 
 
+def _identity_slicing(s) -> bool:
+    """Whether the slicing parameters ``s`` leave every gray level as it is (no offset, no
+    boost, no equalisation): the stage then passes its input on without a copy (stages never
+    write into their inputs)."""
+    return s["offset"] == 0 and s["boost"] == 0 and not s["equalize"]
+
+
 def _needs(stage: str, what: str) -> str:
     return f"needs {what}, which the {stage} stage did not give"
 
@@ -185,6 +192,8 @@ class Chain:
         if not p.enabled("slicing"):
             return _Out(image, OFF)
         s = p["slicing"]
+        if _identity_slicing(s):
+            return _Out(image)
         return _Out(gray_slice(image, offset=s["offset"], boost_range=s["boost_range"],
                                boost=s["boost"], equalize=s["equalize"]))
 
@@ -240,8 +249,9 @@ class Chain:
         if not p.enabled("second_pass"):
             return _Out(m.masked, OFF)
         s = p["second_pass"]
-        out = gray_slice(m.masked, offset=s["offset"], boost_range=s["boost_range"], boost=s["boost"],
-                         equalize=s["equalize"], mask=None if m.mask is None else m.mask.view(np.uint8))
+        out = m.masked if _identity_slicing(s) else gray_slice(
+            m.masked, offset=s["offset"], boost_range=s["boost_range"], boost=s["boost"], equalize=s["equalize"],
+            mask=None if m.mask is None else m.mask.view(np.uint8))
         if s["filter"] and m.bbox is not None:
             out = lowpass_in_box(out, m.bbox, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
         elif s["filter"]:

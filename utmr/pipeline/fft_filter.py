@@ -129,4 +129,4 @@ def fft_gaussian_lowpass(image: np.ndarray, *, sigma_x: float, sigma_y: float, g
     spectrum = cv2.dft(np.asarray(image, dtype=np.float32))
     np.multiply(spectrum, multiplier, out=spectrum)
     filtered = cv2.idft(spectrum, flags=cv2.DFT_REAL_OUTPUT)
-    return cv2.add(filtered, np.zeros_like(filtered), dtype=cv2.CV_8U)
+    return cv2.convertScaleAbs(cv2.max(filtered, 0.0))  # non-negative, so only rounds and saturates

@@ -98,12 +98,31 @@ def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
     return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
 
 
+def _template_void_diameter(template: np.ndarray) -> float:
+    """Diameter in px of the disc with the area of the template's darker-than-midway pixels."""
+    t = template.astype(np.float64)
+    lo, hi = float(t.min()), float(t.max())
+    area = np.count_nonzero(t < 0.5 * (lo + hi))
+    return float(2.0 * np.sqrt(area / np.pi))
+
+
 def _parabola_vertex(left: np.ndarray, centre: np.ndarray, right: np.ndarray, valid: np.ndarray):
     """Offset in [-0.5, 0.5] of the vertex of the parabola through three equally spaced values."""
     curv = left - 2.0 * centre + right
     ok = valid & (curv < 0)
     off = 0.5 * (left - right) / np.where(ok, curv, -1.0)
     return np.minimum(np.maximum(np.where(ok, off, 0.0), -0.5), 0.5)
+
+
+def _parabolic_offsets(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel (dx, dy) of the peaks (ys, xs) of ``r`` (0 on the border of ``r``)."""
+    h, w = r.shape
+    c = r[ys, xs]
+    xl, xr = np.maximum(xs - 1, 0), np.minimum(xs + 1, w - 1)
+    yl, yr = np.maximum(ys - 1, 0), np.minimum(ys + 1, h - 1)
+    dx = _parabola_vertex(r[ys, xl], c, r[ys, xr], (xs > 0) & (xs < w - 1))
+    dy = _parabola_vertex(r[yl, xs], c, r[yr, xs], (ys > 0) & (ys < h - 1))
+    return dx, dy
 
 
 def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarray:
@@ -128,7 +147,7 @@ def _ncc(img: np.ndarray, t: np.ndarray, stats: dict) -> np.ndarray:
     key = (th, tw)
     rows, cols = img.shape[0] - th + 1, img.shape[1] - tw + 1
     if key in stats:
-        var, floor = stats[key]
+        var, flat = stats[key]
     else:
         ksize = (tw, th)
         mean = cv2.boxFilter(img, cv2.CV_32F, ksize, borderType=cv2.BORDER_REPLICATE)
@@ -136,13 +155,15 @@ def _ncc(img: np.ndarray, t: np.ndarray, stats: dict) -> np.ndarray:
         window = (slice(th // 2, th // 2 + rows), slice(tw // 2, tw // 2 + cols))
         var = cv2.subtract(sq[window], cv2.multiply(mean[window], mean[window]))
         floor = max(float(var.max()) * 1e-6, float(np.finfo(np.float32).tiny))
-        stats[key] = (var, floor)
+        flat = var <= floor
+        var = cv2.max(var, floor)
+        stats[key] = (var, flat)
     tz = t - t.mean()
     scale = float((tz * tz).sum()) * th * tw
     corr = cv2.filter2D(img, cv2.CV_32F, tz, borderType=cv2.BORDER_REPLICATE)
     corr = corr[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
-    r = cv2.divide(corr, cv2.sqrt(cv2.max(var, floor) * np.float32(scale)))
-    r[var <= floor] = 0.0
+    r = cv2.divide(corr, cv2.sqrt(var * np.float32(scale)))
+    r[flat] = 0.0
     return r
 
 
@@ -163,22 +184,21 @@ def match_templates(
     template's dark void. With ``refine``, each position is then moved to the centroid of the
     void under it (:func:`refine_dark_centroid` with that size and ``mask``, the lumen, if
     given), so that the result no longer depends on how well the template was centred when it
-    was cut; the score stays the correlation. (The templates' correlation maps are searched
-    for peaks together, stacked one above the other with a row of -inf between them.)
+    was cut; the score stays the correlation.
     """
     img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError(f"image must be 2-D, got shape {img.shape}")
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
-    maps = []  # (template index, correlation map, image x and y of the map's [0, 0], void size)
+    found = []
     stats: dict = {}
     crops: dict = {}
     for index, template in enumerate(templates):
         t = np.asarray(template)
         if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
             raise ValueError(f"template {index}: sides must be odd, got shape {t.shape}")
-        lo, hi = float(t.min()), float(t.max())
-        if hi == lo:
+        t = t.astype(np.float32, copy=False)
+        if float(t.max()) == float(t.min()):
             raise ValueError(f"template {index} is flat (all pixels equal)")
         hy, hx = t.shape[0] // 2, t.shape[1] // 2
         cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
@@ -188,39 +208,28 @@ def match_templates(
         crop = crops.get((hx, hy))
         if crop is None:
             crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
-        diameter = 2.0 * np.sqrt(np.count_nonzero(t < 0.5 * (lo + hi)) / np.pi)
-        maps.append((index, _ncc(crop, t.astype(np.float32, copy=False), stats), cx0 + hx, cy0 + hy, diameter))
-    if not maps:
+        r = _ncc(crop, t, stats)
+        peaks = (r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold)
+        flat = np.flatnonzero(peaks)
+        if flat.size == 0:
+            continue
+        ys, xs = np.divmod(flat, r.shape[1])
+        dx, dy = _parabolic_offsets(r, ys, xs)
+        px = cx0 + hx + xs + dx
+        py = cy0 + hy + ys + dy
+        inside = (px >= x0 - 0.5) & (px < x1 - 0.5) & (py >= y0 - 0.5) & (py < y1 - 0.5)
+        n = int(inside.sum())
+        found.append(
+            Candidates(
+                xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
+                score=np.clip(r[ys, xs][inside].astype(np.float64), -1.0, 1.0),
+                source=np.full(n, index, int),
+                size_px=np.full(n, _template_void_diameter(t)),
+            )
+        )
+    if not found:
         return Candidates.empty()
-    heights = np.array([m[1].shape[0] for m in maps])
-    widths = np.array([m[1].shape[1] for m in maps])
-    tops = np.concatenate([[0], np.cumsum(heights + 1)[:-1]])
-    if len(maps) == 1:
-        r = maps[0][1]
-    else:
-        r = np.full((int(tops[-1] + heights[-1]), int(widths.max())), -np.inf, np.float32)
-        for (_, m, _, _, _), top in zip(maps, tops):
-            r[top:top + m.shape[0], : m.shape[1]] = m
-    flat = np.flatnonzero((r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold))
-    if flat.size == 0:
-        return Candidates.empty()
-    ys, xs = np.divmod(flat, r.shape[1])
-    which = np.searchsorted(tops, ys, side="right") - 1
-    top, h, w = tops[which], heights[which], widths[which]
-    c = r[ys, xs]
-    dx = _parabola_vertex(r[ys, np.maximum(xs - 1, 0)], c, r[ys, np.minimum(xs + 1, w - 1)], (xs > 0) & (xs < w - 1))
-    dy = _parabola_vertex(r[np.maximum(ys - 1, top), xs], c, r[np.minimum(ys + 1, top + h - 1), xs],
-                          (ys > top) & (ys < top + h - 1))
-    px = np.array([m[2] for m in maps])[which] + xs + dx
-    py = np.array([m[3] for m in maps])[which] + (ys - top) + dy
-    inside = (px >= x0 - 0.5) & (px < x1 - 0.5) & (py >= y0 - 0.5) & (py < y1 - 0.5)
-    which = which[inside]
-    out = Candidates(
-        xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
-        score=np.clip(c[inside].astype(np.float64), -1.0, 1.0),
-        source=np.array([m[0] for m in maps])[which],
-        size_px=np.array([m[4] for m in maps], np.float64)[which],
-    )
+    out = Candidates.concat(*found)
     if refine and len(out):
         m = None if mask is None else np.asarray(mask, bool)
         xy, _, _ = _refine(np.asarray(image), out.xy, 0.5 * out.size_px[:, None], m, 2)
@@ -271,7 +280,7 @@ def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarra
     else:
         inner = near
     n_ring = ring.sum(axis=1)
-    level = np.einsum("ij,ij->i", vals, ring) / np.maximum(n_ring, 1)
+    level = (vals * ring).sum(axis=1) / np.maximum(n_ring, 1)
     core = np.where(inner, vals, np.inf).min(axis=1)
     depth = np.maximum(level - core, 0.0)
     depth[(n_ring == 0) | ~np.isfinite(core)] = 0.0
@@ -373,11 +382,8 @@ def detect_blobs(
     counts as inside when more than half of its ring pixels, see
     :func:`refine_dark_centroid`, are in the mask: a void that is a hole in it).
 
-    The detector sees the ROI grown by the largest blob's radius, cut further to one pixel
-    around what is not constant there (outside a mask's bounding box a masked image is
-    constant; a constant border changes no contour of the detector's binarised images but
-    costs time at every threshold); thresholds that cannot split what it sees are left out
-    (they find nothing).
+    The detector sees the ROI grown by the largest blob's radius; thresholds that cannot split
+    what it sees are left out (they find nothing).
 
     Each keypoint is refined with :func:`refine_dark_centroid` (given ``mask``); the score is
     the void's depth relative to its surroundings in [0, 1], the size the keypoint's diameter
@@ -400,15 +406,6 @@ def detect_blobs(
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
     crop = img[cy0:cy1, cx0:cx1]
-    # What differs from the crop's corner value, grown by one pixel (a ring of the constant).
-    bx, by, bw, bh = cv2.boundingRect(cv2.compare(crop, int(crop[0, 0]), cv2.CMP_NE))
-    if bw == 0:
-        return Candidates.empty()
-    tx0, ty0 = max(bx - 1, 0), max(by - 1, 0)
-    tx1, ty1 = min(bx + bw + 1, crop.shape[1]), min(by + bh + 1, crop.shape[0])
-    if (tx1 - tx0 - 1) * (ty1 - ty0 - 1) > max_area:  # the crop's own border contour stays too large
-        crop = crop[ty0:ty1, tx0:tx1]
-        cx0, cy0 = cx0 + tx0, cy0 + ty0
     lo, hi, _, _ = cv2.minMaxLoc(crop)
     levels = _level_range(min_threshold, max_threshold, threshold_step, lo, hi)
     if levels is None:
