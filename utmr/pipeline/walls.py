@@ -84,19 +84,20 @@ _FEW_RAYS_WINDOW_PX = 16.0
 
 def _safe_start(mask_u8: np.ndarray, pts: np.ndarray, step: float) -> np.ndarray:
     """Per point, the number of a sample up to which every sample of every ray surely lies
-    inside the lumen (all four pixels of its bilinear cell do): from the Chebyshev distance
-    ``d`` of the point's pixel to the nearest background pixel (outside the image is
-    background), a sample at radius ``r`` only reads pixels within ``r + 1.52`` px of that
-    pixel (half a pixel to the point, the cell, remap's 1/32 px rounding), so radii up to
-    ``d - 2`` are safe."""
+    inside the lumen (all four pixels of its bilinear cell do). A sample at radius ``r`` reads
+    pixels within ``r + 2.15`` px (Euclidean) of the point's pixel: 0.71 from the point to
+    its pixel, 0.02 for remap's 1/32 px rounding, 1.42 across the cell. OpenCV's 3 x 3 chamfer
+    distance ``d`` (DIST_L2, mask 3) of that pixel to the nearest background pixel (outside
+    the image is background) is at most 1.041 times the Euclidean one, so radii up to
+    ``d / 1.041 - 2.15`` are safe."""
     x, y, w, h = cv2.boundingRect(mask_u8)
     if w == 0:
         return np.zeros(len(pts), np.intp)
     box = cv2.copyMakeBorder(mask_u8[y:y + h, x:x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    dist = cv2.distanceTransform(box, cv2.DIST_C, 3)
+    dist = cv2.distanceTransform(box, cv2.DIST_L2, 3)
     # points outside the box land on its ring of background, distance 0
     ij = np.minimum(np.maximum(np.floor(pts + 0.5).astype(np.intp) - (x - 1, y - 1), 0), (w + 1, h + 1))
-    return (np.maximum(dist[ij[:, 1], ij[:, 0]] - 2.0, 0.0) // step).astype(np.intp)
+    return (np.maximum(dist[ij[:, 1], ij[:, 0]] * (1.0 / 1.041) - 2.15, 0.0) // step).astype(np.intp)
 
 
 def _crossing(r_in, r_out, v_in, v_out) -> np.ndarray:
@@ -164,33 +165,41 @@ def sparse_ray_distance(
     inner = np.flatnonzero(inside)
     every = len(inner) == k
     q = pxy if every else pxy[:, inner]
-    # Window: samples first .. first + n of every ray of every inner point, as (point, ray, sample).
-    if len(inner) * n_angles > _FEW_RAYS:
+    # Windows: samples first .. first + n of every ray of every inner point, as (point, ray,
+    # sample); points without a crossing on any ray go on with a window twice as long.
+    ni = len(inner)
+    if ni * n_angles > _FEW_RAYS:
         n = max(int(np.ceil(window_px / step_px)), 1)
-        first = _safe_start(mask_u8, pts if every else pts[inner], step_px)[:, None, None]
+        first = _safe_start(mask_u8, pts if every else pts[inner], step_px)
     else:
         n = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
-        first = np.zeros((len(inner), 1, 1), np.intp)
-    number = np.minimum(first + np.arange(n + 1), last)
-    radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
-    x = dx * radii + q[0][:, None, None]
-    y = dy * radii + q[1][:, None, None]
-    v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
-    below = v < _LEVEL
-    j = below.argmax(axis=2)  # the first sample outside, by (inner point, ray)
-    ni, size = len(q[0]), n + 1
-    at = j + np.arange(0, ni * n_angles * size, size).reshape(ni, n_angles)  # in v, flattened
-    ar = j + np.arange(0, ni * size, size)[:, None]  # in radii, flattened
-    v, radii = v.ravel(), radii.ravel()
-    crossed = below.ravel()[at]
-    hit = np.where(crossed, _crossing(radii[ar - 1], radii[ar], v[at - 1], v[at]), np.inf)  # crossing radius px
+        first = np.zeros(ni, np.intp)
+    hit = np.full((ni, n_angles), np.inf)  # crossing radius px, by (inner point, ray)
+    end = first.copy()  # the number of the last sample taken on each point's rays
+    todo = np.arange(ni)
+    while len(todo):
+        number = np.minimum(end[todo][:, None, None] + np.arange(n + 1), last)
+        radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
+        x = dx * radii + q[0][todo][:, None, None]
+        y = dy * radii + q[1][todo][:, None, None]
+        v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
+        below = v < _LEVEL
+        j = below.argmax(axis=2)  # the first sample outside, by (point, ray)
+        size = n + 1
+        at = j + np.arange(0, len(todo) * n_angles * size, size).reshape(-1, n_angles)  # in v, flattened
+        ar = j + np.arange(0, len(todo) * size, size)[:, None]  # in radii, flattened
+        v, radii = v.ravel(), radii.ravel()
+        crossed = below.ravel()[at]
+        hit[todo] = np.where(crossed, _crossing(radii[ar - 1], radii[ar], v[at - 1], v[at]), np.inf)
+        end[todo] = number[:, 0, -1]
+        todo = todo[~crossed.any(axis=1) & (end[todo] < last)]
+        n *= 2
     # Beyond the window, only as far as a crossing would have to be to beat the best one.
     limit = np.minimum(np.ceil((hit * mm_per_px).min(axis=1)[:, None] / mm_per_px / step_px), last)
-    end = number[:, :, -1]
-    more = np.flatnonzero((limit > end) & ~crossed)
+    more = np.flatnonzero((limit > end[:, None]) & np.isinf(hit))
     if len(more):
         pi, ai = np.divmod(more, n_angles)
-        end = end[pi, 0]
+        end = end[pi]
         count = limit.ravel()[more].astype(np.intp) - end + 1
         start = np.cumsum(count) - count
         radii = np.minimum((np.arange(int(count.sum())) - np.repeat(start - end, count)).astype(np.float32) * step,
