@@ -53,6 +53,15 @@ def test_markers_found_where_placed_with_blobs():
     assert set(result.reasons) == {"second_pass", "templates"}
 
 
+def test_blob_shape_maxima_reach_the_detector():
+    frame = tube_frame()
+    chain = Chain(Params.defaults().replace({"blobs.min_inertia": 0.0}))
+    assert len(chain.run(frame, spacing_mm=(0.5, 0.5)).blob_candidates) >= len(DOTS)
+    # the dots are round (inertia ratio near 1): a maximum of 0.5 keeps none of them
+    narrow = chain.run(frame, spacing_mm=(0.5, 0.5), params=chain.params.replace({"blobs.max_inertia": 0.5}))
+    assert len(narrow.blob_candidates) == 0 and narrow.reasons["grouping"] == "no marker candidates"
+
+
 def test_markers_found_with_a_template(tmp_path):
     frame = tube_frame()
     path = tmp_path / "t0.png"

@@ -174,6 +174,44 @@ def test_blob_roi_and_mask(discs):
     assert nearest(masked.xy, centres[keep])[0].max() <= 0.15
 
 
+def render_ellipses(shape, centres, axes):
+    """Bright field with dark filled ellipses (half axes ``(a, b)`` px) at integer centres."""
+    img = np.full(shape, BRIGHT, np.uint8)
+    for (cx, cy), (a, b) in zip(centres, axes):
+        cv2.ellipse(img, (int(cx), int(cy)), (int(a), int(b)), 0, 0, 360, int(DARK), -1)
+    return img
+
+
+def test_blob_shape_ranges_keep_only_the_blobs_inside_them():
+    centres = [(20, 30), (50, 30), (80, 30), (110, 30)]
+    axes = [(4, 4), (6, 2), (4, 4), (6, 2)]  # round (inertia ~1) and elongated (inertia ~0.1)
+    img = render_ellipses((60, 130), centres, axes)
+    params = dict(BLOB_PARAMS, min_circularity=0.0, min_convexity=0.0, min_inertia=0.0)
+    every = detect_blobs(img, **params)
+    assert sorted(np.rint(every.xy[:, 0]).astype(int).tolist()) == [20, 50, 80, 110]
+    # the default maxima (1) are no limit: convex blobs (convexity exactly 1) are kept
+    assert len(detect_blobs(img, **params, max_circularity=1.0, max_convexity=1.0, max_inertia=1.0)) == 4
+    elongated = detect_blobs(img, **params, max_inertia=0.5)
+    assert sorted(np.rint(elongated.xy[:, 0]).astype(int).tolist()) == [50, 110]
+    round_ = detect_blobs(img, **dict(params, min_inertia=0.5))
+    assert sorted(np.rint(round_.xy[:, 0]).astype(int).tolist()) == [20, 80]
+    assert len(detect_blobs(img, **params, max_circularity=0.3)) == 0
+    assert len(detect_blobs(img, **params, max_convexity=0.5)) == 0
+    with pytest.raises(ValueError, match="inertia needs 0 <= minimum <= maximum"):
+        detect_blobs(img, **dict(params, min_inertia=0.6), max_inertia=0.5)
+
+
+def test_thresholds_outside_the_image_levels_change_nothing(discs):
+    img, _ = discs
+    lifted = (img // 2 + 100).astype(np.uint8)  # every level in 100 .. 227
+    wide = detect_blobs(lifted, **dict(BLOB_PARAMS, min_threshold=0, max_threshold=250, threshold_step=10))
+    narrow = detect_blobs(lifted, **dict(BLOB_PARAMS, min_threshold=100, max_threshold=230, threshold_step=10))
+    assert len(wide) == len(narrow) == 8
+    for field in ("xy", "score", "size_px"):
+        assert np.array_equal(getattr(wide, field), getattr(narrow, field)), field
+    assert len(detect_blobs(np.full((40, 40), 150, np.uint8), **BLOB_PARAMS)) == 0
+
+
 def test_refine_dark_centroid_recovers_centre_from_a_poor_start():
     centre = np.array([[30.37, 21.81]])
     img = render_discs((45, 60), centre, [2.8])

@@ -113,6 +113,10 @@ def test_save_load_round_trip_is_exact(tmp_path):
         (lambda d: d["stages"]["slicing"].__setitem__("offset", "5"), "stages.slicing.offset: '5' is not an integer"),
         (lambda d: d["stages"]["edges"].__setitem__("high_threshold", 10.0),
          "stages.edges: low_threshold 30 must not exceed high_threshold 10"),
+        (lambda d: d["stages"]["blobs"].__setitem__("max_inertia", 0.2),
+         "stages.blobs: min_inertia 0.3 must not exceed max_inertia 0.2"),
+        (lambda d: d["stages"]["blobs"].__setitem__("max_convexity", 1.5),
+         "stages.blobs.max_convexity: 1.5 is above the maximum 1"),
         (lambda d: d["stages"]["templates"].__setitem__("templates", [{"path": "missing.png", "center": None,
                                                                          "size": 7}]),
          "stages.templates.templates\\[0\\].path: .*missing.png: cannot read template"),
@@ -124,6 +128,22 @@ def test_load_refuses_bad_presets_naming_file_and_field(tmp_path, change, messag
     path = _write(tmp_path / "kcl.json", doc)
     with pytest.raises(PresetError, match=f"kcl.json: {message}"):
         load_preset(path)
+
+
+def test_parameters_added_later_may_be_left_out_and_are_written_only_when_set(tmp_path):
+    doc = _doc()
+    assert "max_circularity" not in doc["stages"]["blobs"], "left out while at the default"
+    assert "min_circularity" in doc["stages"]["blobs"]
+    loaded = load_preset(_write(tmp_path / "old.json", doc))
+    assert loaded == Params.defaults()
+    assert (loaded.get("blobs.max_circularity"), loaded.get("blobs.max_convexity"), loaded.get("blobs.max_inertia")) == \
+        (1.0, 1.0, 1.0)
+    changed = loaded.replace({"blobs.max_inertia": 0.8})
+    saved = save_preset(changed, tmp_path / "new.json")
+    assert json.loads(saved.read_text())["stages"]["blobs"]["max_inertia"] == 0.8
+    assert load_preset(saved) == changed
+    doc["stages"]["blobs"]["max_inertia"] = 0.9
+    assert load_preset(_write(tmp_path / "given.json", doc)).get("blobs.max_inertia") == 0.9
 
 
 def test_load_refuses_a_template_of_another_size(tmp_path):

@@ -113,3 +113,4 @@ def test_search_space_has_ranges_and_steps_and_no_list_kinds():
             assert dim.values is None and dim.param.step > 0
     only = search_space(("risk",))
     assert {d.path for d in only} == {"risk.enabled", "risk.danger_mm", "risk.medium_mm", "risk.safe_mm"}
+    assert "blobs.min_inertia" in paths and "blobs.max_inertia" not in paths, "upper limits are not tuned"

@@ -142,3 +142,15 @@ def test_closing_on_the_bounding_box_equals_closing_the_whole_frame(size):
     region[rng.integers(0, 70, 40), rng.integers(20, 60, 40)] = 1
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
     assert np.array_equal(close_region(region, size), cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel))
+
+
+def test_apply_mask_edge_fill_of_an_even_rim_is_the_lower_middle_mean():
+    image = np.full((6, 6), 250, np.uint8)
+    mask = np.zeros((6, 6), bool)
+    mask[1:5, 1:5] = True  # rim: the 12 outer pixels of the 4 x 4 square, interior 2 x 2
+    rim_values = np.array([10, 10, 10, 10, 10, 101, 104, 200, 200, 200, 200, 200], np.uint8)
+    rim = mask & ~np.pad(np.ones((2, 2), bool), 2)
+    image[rim] = rim_values
+    out = apply_mask(image, mask, outside="edge")
+    assert np.all(out[~mask] == (101 + 104) // 2)  # np.median gives 102.5, rounded down
+    assert np.all(apply_mask(image, np.zeros((6, 6), bool), outside="edge") == 0)

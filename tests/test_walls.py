@@ -1,5 +1,7 @@
-"""Known-answer tests for stage 10 (utmr.pipeline.walls): sparse rays against the exact EDT."""
+"""Known-answer tests for stage 10 (utmr.pipeline.walls): sparse rays against the exact EDT and
+against sampling every ray at every radius."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -115,3 +117,62 @@ def test_many_points_go_through_in_blocks():
     exact = exact_wall_distance(mask, pts)
     assert np.all(got.distance_px >= exact.distance_px - 0.5)
     assert np.all(got.distance_px <= exact.distance_px / COS15 + 1.0)
+
+
+def every_sample(mask, pts, *, spacing_mm=(1.0, 1.0), n_angles=12, max_radius_px=None, step_px=0.5):
+    """The definition of sparse_ray_distance: every ray sampled at every radius (no skipping)."""
+    h, w = mask.shape
+    r_max = float(np.hypot(h, w)) if max_radius_px is None else float(max_radius_px)
+    radii = np.minimum(np.arange(int(np.ceil(r_max / step_px)) + 1).astype(np.float32) * np.float32(step_px),
+                       np.float32(r_max))
+    angles = np.arange(n_angles) * (2.0 * np.pi / n_angles)
+    dirs = np.column_stack([np.cos(angles), -np.sin(angles)])
+    mm = np.hypot(dirs[:, 0] * spacing_mm[1], dirs[:, 1] * spacing_mm[0])
+    u8 = mask.astype(np.uint8) * np.uint8(255)
+    out_px, out_ray = [], []
+    for x, y in np.asarray(pts, np.float32):
+        xs = dirs[:, :1].astype(np.float32) * radii + np.float32(x)
+        ys = dirs[:, 1:].astype(np.float32) * radii + np.float32(y)
+        v = cv2.remap(u8, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        if v[0, 0] < 128:
+            out_px.append(0.0)
+            out_ray.append(-1)
+            continue
+        hit = np.full(n_angles, r_max)
+        for a in range(n_angles):
+            below = np.flatnonzero(v[a] < 128)
+            if len(below):
+                j = below[0]
+                vi, vo = float(v[a, j - 1]), float(v[a, j])
+                gap = np.float64(radii[j] - radii[j - 1])  # float32 difference, then double
+                hit[a] = np.float64(radii[j - 1]) + (vi - 127.5) / max(vi - vo, 1e-12) * gap
+        best = int(np.argmin(hit * mm))
+        out_px.append(hit[best])
+        out_ray.append(best)
+    return np.array(out_px), np.array(out_ray)
+
+
+def band_mask(h, w, angle_deg, width):
+    mask = np.zeros((h, w), np.uint8)
+    c, s = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
+    cx, cy = w / 2, h / 2
+    cv2.line(mask, (int(cx - 400 * c), int(cy - 400 * s)), (int(cx + 400 * c), int(cy + 400 * s)), 1, width)
+    return mask.astype(bool)
+
+
+@pytest.mark.parametrize("mask, n_points, kwargs", [
+    (band_mask(160, 200, 45, 25), 300, {}),  # diagonal walls: many points, skipping inside
+    (band_mask(160, 200, 30, 41), 300, {"spacing_mm": (1.0, 2.0)}),
+    (band_mask(160, 200, 0, 9), 300, {"max_radius_px": 20.0}),
+    (disc_mask(160, 200, 100.3, 80.6, 70.0), 300, {"n_angles": 7, "step_px": 0.25}),
+    (band_mask(160, 200, 70, 25), 12, {}),  # few points: nothing skipped
+])
+def test_skipped_samples_change_nothing(mask, n_points, kwargs):
+    rng = np.random.default_rng(n_points)
+    pts = rng.uniform([20, 20], [180, 140], (4 * n_points, 2))
+    pts = np.vstack([pts[mask[np.rint(pts[:, 1]).astype(int), np.rint(pts[:, 0]).astype(int)]][:n_points - 2],
+                     [[2.0, 3.0], [199.0, 0.0]]])  # and two points off the lumen or at the border
+    got = sparse_ray_distance(mask, pts, **kwargs)
+    ref_px, ref_ray = every_sample(mask, pts, **kwargs)
+    assert np.array_equal(got.distance_px, ref_px)
+    assert np.array_equal(got.ray_index, ref_ray)

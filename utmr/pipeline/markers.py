@@ -346,10 +346,17 @@ def _level_range(min_threshold: float, max_threshold: float, step: float, lo: fl
     return levels[0], min(levels[-1] + 0.5 * float(step), float(max_threshold))
 
 
+_TINY = 1e-12
+"""OpenCV refuses a blob filter's minimum of 0: this stands for it (no contour with an area
+has a ratio that small)."""
+
+
 def _upper_limit(value: float) -> float:
-    """OpenCV's blob filters keep ``min <= v < max``: an inclusive maximum for it (1, the top of
-    every ratio, means no limit)."""
-    return 1e9 if value >= 1.0 else float(np.nextafter(value, np.inf))
+    """OpenCV's blob filters keep ``min <= v < max`` (single precision): an inclusive maximum
+    for it (1, the top of every ratio, means no limit)."""
+    if value >= 1.0:
+        return 1e9
+    return float(np.nextafter(np.float32(max(value, _TINY)), np.float32(np.inf)))
 
 
 def detect_blobs(
@@ -399,6 +406,10 @@ def detect_blobs(
             f"blob thresholds need min_threshold < max_threshold and threshold_step > 0, got "
             f"{min_threshold}, {max_threshold}, {threshold_step}"
         )
+    for name, lo, hi in (("area", min_area, max_area), ("circularity", min_circularity, max_circularity),
+                         ("convexity", min_convexity, max_convexity), ("inertia", min_inertia, max_inertia)):
+        if not 0 <= lo <= hi:
+            raise ValueError(f"blob {name} needs 0 <= minimum <= maximum, got {lo} and {hi}")
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Candidates.empty()
@@ -420,16 +431,16 @@ def detect_blobs(
     params.filterByColor = True
     params.blobColor = 0
     params.filterByArea = True
-    params.minArea = float(min_area)
-    params.maxArea = float(max_area)
+    params.minArea = max(float(min_area), _TINY)
+    params.maxArea = max(float(max_area), _TINY)
     params.filterByCircularity = True
-    params.minCircularity = float(min_circularity)
+    params.minCircularity = max(float(min_circularity), _TINY)
     params.maxCircularity = _upper_limit(max_circularity)
     params.filterByConvexity = True
-    params.minConvexity = float(min_convexity)
+    params.minConvexity = max(float(min_convexity), _TINY)
     params.maxConvexity = _upper_limit(max_convexity)
     params.filterByInertia = True
-    params.minInertiaRatio = float(min_inertia)
+    params.minInertiaRatio = max(float(min_inertia), _TINY)
     params.maxInertiaRatio = _upper_limit(max_inertia)
     keypoints = cv2.SimpleBlobDetector_create(params).detect(crop)
     if not keypoints:

@@ -182,9 +182,11 @@ def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") ->
         fill = int(round(cv2.mean(image, m)[0]))
     elif outside == "edge":
         x, y, w, h = cv2.boundingRect(m)
-        box = m[y:y + h, x:x + w]
-        rim = cv2.compare(box, cv2.erode(box, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0), cv2.CMP_GT)
-        fill = _median(image[y:y + h, x:x + w], rim)
+        fill = 0
+        if w:
+            box = m[y:y + h, x:x + w]
+            rim = cv2.compare(box, cv2.erode(box, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0), cv2.CMP_GT)
+            fill = _median(image[y:y + h, x:x + w], rim)
     else:
         raise ValueError(f"outside must be one of {', '.join(OUTSIDE_FILLS)}, got {outside!r}")
     out = np.full_like(image, fill)
