@@ -80,6 +80,7 @@ def _sample(mask_u8: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 _FEW_RAYS = 600
 _FEW_RAYS_WINDOW_PX = 16.0
+_SAFE_MARGIN_PX = 24
 
 
 def _safe_start(mask_u8: np.ndarray, pts: np.ndarray, step: float) -> np.ndarray:
@@ -87,16 +88,20 @@ def _safe_start(mask_u8: np.ndarray, pts: np.ndarray, step: float) -> np.ndarray
     inside the lumen (all four pixels of its bilinear cell do). A sample at radius ``r`` reads
     pixels within ``r + 2.15`` px (Euclidean) of the point's pixel: 0.71 from the point to
     its pixel, 0.02 for remap's 1/32 px rounding, 1.42 across the cell. OpenCV's 3 x 3 chamfer
-    distance ``d`` (DIST_L2, mask 3) of that pixel to the nearest background pixel (outside
-    the image is background) is at most 1.041 times the Euclidean one, so radii up to
-    ``d / 1.041 - 2.15`` are safe."""
-    x, y, w, h = cv2.boundingRect(mask_u8)
-    if w == 0:
+    distance ``d`` (DIST_L2, mask 3) of that pixel to the nearest background pixel is at most
+    1.041 times the Euclidean one, so radii up to ``d / 1.041 - 2.15`` are safe. The distance
+    is taken in the points' bounding box grown by :data:`_SAFE_MARGIN_PX`, everything beyond
+    counted as background (as is outside the image): that can only make it smaller."""
+    h, w = mask_u8.shape
+    ij = np.floor(pts + 0.5).astype(np.intp)  # [column, row] of each point's pixel
+    x0, y0 = (int(v) for v in np.maximum(ij.min(axis=0) - _SAFE_MARGIN_PX, 0))
+    x1, y1 = (int(v) for v in np.minimum(ij.max(axis=0) + _SAFE_MARGIN_PX + 1, (w, h)))
+    if x1 <= x0 or y1 <= y0:
         return np.zeros(len(pts), np.intp)
-    box = cv2.copyMakeBorder(mask_u8[y:y + h, x:x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    box = cv2.copyMakeBorder(mask_u8[y0:y1, x0:x1], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
     dist = cv2.distanceTransform(box, cv2.DIST_L2, 3)
-    # points outside the box land on its ring of background, distance 0
-    ij = np.minimum(np.maximum(np.floor(pts + 0.5).astype(np.intp) - (x - 1, y - 1), 0), (w + 1, h + 1))
+    # points outside the image land on the box's ring of background, distance 0
+    ij = np.minimum(np.maximum(ij - (x0 - 1, y0 - 1), 0), (x1 - x0 + 1, y1 - y0 + 1))
     return (np.maximum(dist[ij[:, 1], ij[:, 0]] * (1.0 / 1.041) - 2.15, 0.0) // step).astype(np.intp)
 
 
