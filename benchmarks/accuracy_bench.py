@@ -15,11 +15,17 @@ mask outline (blue), the truth markers (green circles), the markers hidden from 
 crosses) and each matched pair joined.
 
 ``--kcl`` runs the kcl preset over the real series (``../shared/data/kcl_tse_wire``), prints how
-many markers each frame gave and writes two contact sheets: ``kcl_early.png`` (frames 0-30) and
-``kcl_late.png`` (frames 50-99), the lower aorta of each frame with its detections.
+many markers each frame gave and writes contact sheets of the lower aorta of each frame with
+its detections: ``kcl_early_NN.png`` (frames 0-30, eight per sheet, from frame NN) and
+``kcl_late_NN.png`` (frames 50-99, half size, 25 per sheet).
+
+``--write-templates`` (re)writes the phantom preset's marker templates
+(``data/templates/phantom_<scenario>_<short|tip>.png``): per scenario and marker kind, the mean
+of the 7 x 7 px patches of the display frames (seed 0) centred on the truth's markers that are
+at least 3 mm from the wall, as a user would cut templates where they see markers.
 
 Run: ``python benchmarks/accuracy_bench.py [--preset P] [--seeds 0,1,2] [--frames N]
-[--overlays K] [--kcl] [--out DIR]``
+[--overlays K] [--kcl] [--out DIR] [--write-templates]``
 """
 
 from __future__ import annotations
@@ -194,17 +200,49 @@ def kcl_look(out_dir: Path) -> None:
     for start in range(0, len(counts), 25):
         print(f"  frames {start:>2}-{min(start + 24, len(counts) - 1):>2}: "
               + " ".join(f"{c}" for c in counts[start:start + 25]))
-    box = (110, 120, 220, 280)  # the lower aorta and the bifurcation, x0, y0, x1, y1 px
+    box = (115, 125, 205, 305)  # the lower aorta down to the bright spot, x0, y0, x1, y1 px
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name, frames in (("early", range(0, 31)), ("late", range(50, 100))):
-        tiles = []
-        for i in frames:
-            rgb = overlay(scan.display(i), box, detections_xy=detections.frames[i].points,
-                          title=f"frame {i}: {counts[i]}")
-            tiles.append(cv2.resize(rgb, (rgb.shape[1] // 2, rgb.shape[0] // 2), interpolation=cv2.INTER_AREA))
-        path = out_dir / f"kcl_{name}.png"
-        _save_png(path, _sheet(tiles, 8))
-        print(f"  wrote {path}")
+    for name, frames, per_sheet, shrink in (("early", range(0, 31), 8, 1), ("late", range(50, 100), 25, 2)):
+        frames = list(frames)
+        for first in range(0, len(frames), per_sheet):
+            tiles = []
+            for i in frames[first:first + per_sheet]:
+                rgb = overlay(scan.display(i), box, detections_xy=detections.frames[i].points,
+                              title=f"frame {i}: {counts[i]}")
+                tiles.append(cv2.resize(rgb, (rgb.shape[1] // shrink, rgb.shape[0] // shrink),
+                                        interpolation=cv2.INTER_AREA))
+            path = out_dir / f"kcl_{name}_{frames[first]:02d}.png"
+            _save_png(path, _sheet(tiles, min(len(tiles), 8 if shrink == 1 else 13)))
+            print(f"  wrote {path}")
+
+
+TEMPLATE_SIZE_PX = 7
+TEMPLATE_WALL_MM = 3.0
+
+
+def write_templates(folder: Path) -> list[Path]:
+    """The phantom's mean marker templates (see the module docstring), written to ``folder``."""
+    from utmr.pipeline.markers import cut_template, save_template
+
+    written = []
+    for scenario in SCENARIOS:
+        phantom = generate_phantom(scenario, seed=0)
+        scan = phantom.to_scan()
+        patches: dict[str, list[np.ndarray]] = {"short": [], "tip": []}
+        for i, t in enumerate(phantom.truth):
+            image = scan.display(i).astype(np.float32)
+            for xy, index, wall in zip(t.markers_xy, t.marker_index, t.wall_distance_mm):
+                if wall < TEMPLATE_WALL_MM:
+                    continue
+                try:
+                    patches["tip" if index == 0 else "short"].append(cut_template(image, xy, TEMPLATE_SIZE_PX))
+                except ValueError:
+                    continue
+        for kind, found in patches.items():
+            path = folder / f"phantom_{scenario}_{kind}.png"
+            written.append(save_template(path, np.mean(found, axis=0), force=True))
+            print(f"wrote {path}: mean of {len(found)} patches")
+    return written
 
 
 def main() -> None:
@@ -215,8 +253,12 @@ def main() -> None:
     parser.add_argument("--overlays", type=int, default=0, metavar="K", help="write the K worst frames as PNGs")
     parser.add_argument("--kcl", action="store_true", help="also run the kcl preset on the real series")
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "bench-output", help="folder for pictures")
+    parser.add_argument("--write-templates", action="store_true",
+                        help="rewrite the phantom preset's templates in data/templates first")
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    if args.write_templates:
+        write_templates(PROJECT_ROOT / "data" / "templates")
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     phantom_accuracy(args.preset, seeds, args.frames, args.overlays, args.out)
     if args.kcl and KCL.is_dir():

@@ -13,7 +13,7 @@ import pytest
 
 from utmr.cli import main
 from utmr.pipeline import Params, load_preset, save_preset
-from utmr.pipeline.chain import Cancelled
+from utmr.pipeline.chain import Cancelled, Chain
 from utmr.pipeline.tuning import DETECTION_STAGES, Objective, TuneCase, search_dims, tune
 from utmr.points import FramePoints, PointsFile, PointsFileError, empty_points_for_scan, save_points
 from utmr.scan import Scan, read_scan
@@ -120,13 +120,21 @@ def test_unlabelled_truth_frames_are_not_scored(case):
     assert result.trace[0].cases[0].n_truth == 2 * len(DOTS)
 
 
-def test_a_candidate_the_chain_cannot_run_is_recorded_and_left_behind(case):
-    # OpenCV's blob detector refuses an inertia limit of 0, which the schema allows.
-    result = tune([case], Params.defaults().replace({"blobs.min_inertia": 0.0}), paths=("blobs.min_inertia",),
+def test_a_candidate_the_chain_cannot_run_is_recorded_and_left_behind(case, monkeypatch):
+    # A stage that refuses a value the schema allows (here: a blob score limit above 0.6).
+    real_run = Chain.run
+
+    def run(self, image, **kwargs):
+        if kwargs["params"].get("blobs.min_score") > 0.6:
+            raise RuntimeError("refused by a stage")
+        return real_run(self, image, **kwargs)
+
+    monkeypatch.setattr(Chain, "run", run)
+    result = tune([case], Params.defaults().replace({"blobs.min_score": 0.8}), paths=("blobs.min_score",),
                   budget=5)
-    assert result.trace[0].error is not None and "frame 0" in result.trace[0].error
+    assert result.trace[0].error == "synthetic frame 0: RuntimeError: refused by a stage"
     assert result.trace[0].value == -math.inf and result.trace[0].cases == ()
-    assert math.isfinite(result.best_value) and result.best.get("blobs.min_inertia") > 0
+    assert math.isfinite(result.best_value) and result.best.get("blobs.min_score") <= 0.6
 
 
 def test_cancel_stops_the_search(case):
