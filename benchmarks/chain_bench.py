@@ -9,7 +9,8 @@ Speed: per-stage and total medians per frame, single-threaded, no cache, every s
 on, on 320 x 320 frames: the real series (../shared/data/kcl_tse_wire, kcl preset) and a
 320 x 320 phantom (phantom preset). Also the time to draw every display image.
 
-Run: python benchmarks/chain_bench.py [--frames N] [--repeat R]
+Run: python benchmarks/chain_bench.py [--frames N] [--repeat R] [--cpu]
+(``--cpu``: the thread's CPU time instead of wall-clock time, steadier on a shared machine).
 """
 
 from __future__ import annotations
@@ -60,8 +61,8 @@ def accuracy(n_frames: int | None) -> None:
               f"{score.error.mean_mm:>12.3f}{t.n_incorrect:>5}{on_artefacts:>16}")
 
 
-def timing(label: str, frames: list[np.ndarray], spacing, params, repeat: int) -> None:
-    chain = Chain(params, cache=False)
+def timing(label: str, frames: list[np.ndarray], spacing, params, repeat: int, clock=time.perf_counter) -> None:
+    chain = Chain(params, cache=False, clock=clock)
     chain.run(frames[0], spacing_mm=spacing)
     per_stage = {name: [] for name in STAGE_NAMES}
     totals, renders, wires = [], [], 0
@@ -72,12 +73,13 @@ def timing(label: str, frames: list[np.ndarray], spacing, params, repeat: int) -
                 per_stage[name].append(ms)
             totals.append(result.total_ms)
             wires += result.wire is not None
-            t0 = time.perf_counter()
+            t0 = clock()
             for name in IMAGE_NAMES:
                 result.images[name]
-            renders.append((time.perf_counter() - t0) * 1000.0)
+            renders.append((clock() - t0) * 1000.0)
     rows, cols = frames[0].shape
-    print(f"\nspeed: {label}; {len(frames)} frames of {cols} x {rows} px x {repeat} runs, 1 thread, "
+    what = "thread CPU" if clock is time.thread_time else "wall-clock"
+    print(f"\nspeed ({what}): {label}; {len(frames)} frames of {cols} x {rows} px x {repeat} runs, 1 thread, "
           f"every stage on; a wire was fitted in {wires} of {len(totals)} runs")
     print(f"{'stage':<14}{'median ms':>10}{'p90 ms':>9}")
     for name in STAGE_NAMES:
@@ -91,7 +93,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=None, help="phantom frames for accuracy (default: all)")
     parser.add_argument("--repeat", type=int, default=3, help="timing runs over the frames")
+    parser.add_argument("--cpu", action="store_true", help="time the thread's CPU time, not wall-clock time")
     args = parser.parse_args()
+    clock = time.thread_time if args.cpu else time.perf_counter
     cv2.setNumThreads(1)
     accuracy(args.frames)
     if Path(KCL).is_dir():
@@ -100,14 +104,14 @@ def main() -> None:
         scan = read_scan(KCL)
         params = apply_overrides(load_preset(preset_path("kcl")), ALL_ON)
         timing("real series kcl_tse_wire, kcl preset", [scan.display(i) for i in range(0, scan.n_frames, 2)],
-               scan.pixel_spacing_mm, params, args.repeat)
+               scan.pixel_spacing_mm, params, args.repeat, clock)
     big = generate_phantom(SCENARIOS["good_contrast"].with_changes(rows=320, cols=320, n_frames=40))
     scan = big.to_scan()
     params = apply_overrides(load_preset(preset_path("phantom")), ALL_ON + [
         'templates.templates=[{"path": "%s", "center": null, "size": 7}]'
         % (PROJECT_ROOT / "data" / "templates" / "phantom_marker_0.png").as_posix()])
     timing("phantom good_contrast at 320 x 320, phantom preset + a template",
-           [scan.display(i) for i in range(scan.n_frames)], scan.pixel_spacing_mm, params, args.repeat)
+           [scan.display(i) for i in range(scan.n_frames)], scan.pixel_spacing_mm, params, args.repeat, clock)
 
 
 if __name__ == "__main__":

@@ -62,6 +62,15 @@ def test_blob_shape_maxima_reach_the_detector():
     assert len(narrow.blob_candidates) == 0 and narrow.reasons["grouping"] == "no marker candidates"
 
 
+def test_stages_are_timed_with_the_given_clock():
+    ticks = iter(range(1000))
+    chain = Chain(cache=False, clock=lambda: next(ticks) / 1000.0)  # one millisecond per reading
+    result = chain.run(tube_frame(), spacing_mm=(0.5, 0.5))
+    assert set(result.timings_ms) == set(STAGE_NAMES)
+    assert all(ms == pytest.approx(1.0) for ms in result.timings_ms.values())
+    assert result.total_ms == pytest.approx(2 * len(STAGE_NAMES) + 1)
+
+
 def test_markers_found_with_a_template(tmp_path):
     frame = tube_frame()
     path = tmp_path / "t0.png"

@@ -1,7 +1,9 @@
 """``utmr bench [SCAN]``: per-stage and total median time of the processing chain per frame.
 
 Single-threaded (``cv2.setNumThreads(1)``), no cache (every stage runs on every frame), on the
-built-in phantom by default or on a scan. The first run is a warm-up and is not counted.
+built-in phantom by default or on a scan. The first run is a warm-up and is not counted. Times
+are wall-clock, or with ``--cpu`` the thread's CPU time (steadier when other processes share
+the machine).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", metavar="X,Y", help="flood-fill seed in pixels (default: preset, else automatic)")
     parser.add_argument("--render", action="store_true",
                         help="also time drawing every display image (the workbench's stage viewer)")
+    parser.add_argument("--cpu", action="store_true",
+                        help="time the thread's CPU time instead of wall-clock time (steadier on a shared machine)")
 
 
 def _stats(values) -> str:
@@ -63,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     n = min(args.frames, scan.n_frames)
     frames = [scan.display(i) for i in range(n)]
     seed = None if args.seed is None else parse_seed(args.seed)
-    chain = Chain(params, cache=False)
+    clock = time.thread_time if args.cpu else time.perf_counter
+    chain = Chain(params, cache=False, clock=clock)
     chain.run(frames[0], spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
     per_stage = {name: [] for name in STAGE_NAMES}
     totals, renders = [], []
@@ -74,13 +79,13 @@ def run(args: argparse.Namespace) -> int:
                 per_stage[name].append(ms)
             totals.append(result.total_ms)
             if args.render:
-                t0 = time.perf_counter()
+                t0 = clock()
                 for name in IMAGE_NAMES:
                     result.images[name]
-                renders.append((time.perf_counter() - t0) * 1000.0)
+                renders.append((clock() - t0) * 1000.0)
     rows, cols = scan.shape
     print(f"utmr bench: {what}; {n} frames of {cols} x {rows} px x {args.repeat} runs; 1 thread; "
-          f"preset {args.params or preset_path('phantom')}")
+          f"{'thread CPU' if args.cpu else 'wall-clock'} time; preset {args.params or preset_path('phantom')}")
     print(f"{'stage':<14}{'on':>4} {'median ms':>9} {'p90 ms':>9}")
     for name in STAGE_NAMES:
         print(f"{name:<14}{'yes' if params.enabled(name) else 'no':>4} {_stats(per_stage[name])}")

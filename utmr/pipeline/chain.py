@@ -107,11 +107,15 @@ def _needs(stage: str, what: str) -> str:
 
 class Chain:
     """The processing chain for one set of :class:`Params` (changeable with :meth:`run`'s
-    ``params``), with a per-stage cache (``cache=False`` recomputes every stage each run)."""
+    ``params``), with a per-stage cache (``cache=False`` recomputes every stage each run).
+    ``clock`` (seconds) times the stages: wall-clock by default, ``time.thread_time`` for the
+    thread's CPU time (steadier on a shared machine)."""
 
-    def __init__(self, params: Params | None = None, *, cache: bool = True):
+    def __init__(self, params: Params | None = None, *, cache: bool = True,
+                 clock: Callable[[], float] = time.perf_counter):
         self.params = Params.defaults() if params is None else params
         self.cache = cache
+        self.clock = clock
         self.calls: collections.Counter[str] = collections.Counter()
         self._outputs: dict[str, tuple[Any, _Out]] = {}
         self._templates: dict[tuple, np.ndarray | str] = {}
@@ -126,7 +130,8 @@ class Chain:
         """Run the chain on a 2-D uint8 ``image`` with pixel spacing ``spacing_mm`` (row, col)
         in mm. ``seed_xy`` ([x, y] px) overrides the preset's seed; ``params``, when given,
         replaces the chain's parameters from now on."""
-        t_start = time.perf_counter()
+        clock = self.clock
+        t_start = clock()
         if params is not None:
             self.params = params
         p = self.params
@@ -154,9 +159,9 @@ class Chain:
                     cached.add(name)
                     return kept[1]
                 keys[name] = key
-            t0 = time.perf_counter()
+            t0 = clock()
             out = fn()
-            timings[name] = (time.perf_counter() - t0) * 1000.0
+            timings[name] = (clock() - t0) * 1000.0
             self.calls[name] += 1
             outs[name] = out
             if self.cache:
@@ -182,7 +187,7 @@ class Chain:
         step("risk", ("walls",), None, lambda: self._risk(p, outs))
 
         result = self._result(p, image, spacing, frame_index, outs, timings, cached)
-        object.__setattr__(result, "total_ms", (time.perf_counter() - t_start) * 1000.0)
+        object.__setattr__(result, "total_ms", (clock() - t_start) * 1000.0)
         return result
 
     # -- stages 1-6 ---------------------------------------------------------------------------

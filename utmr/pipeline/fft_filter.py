@@ -128,5 +128,6 @@ def fft_gaussian_lowpass(image: np.ndarray, *, sigma_x: float, sigma_y: float, g
     multiplier = _packed_multiplier(shape, float(sigma_x), float(sigma_y), float(gain))
     spectrum = cv2.dft(np.asarray(image, dtype=np.float32))
     np.multiply(spectrum, multiplier, out=spectrum)
-    filtered = cv2.idft(spectrum, flags=cv2.DFT_REAL_OUTPUT)
-    return cv2.convertScaleAbs(cv2.max(filtered, 0.0))  # non-negative, so only rounds and saturates
+    filtered = cv2.idft(spectrum, spectrum, flags=cv2.DFT_REAL_OUTPUT)  # in place
+    cv2.max(filtered, 0.0, dst=filtered)
+    return cv2.convertScaleAbs(filtered)  # non-negative now, so it only rounds and saturates
