@@ -19,7 +19,7 @@ many markers each frame gave and writes contact sheets of the lower aorta of eac
 its detections: ``kcl_early_NN.png`` (frames 0-30, eight per sheet, from frame NN) and
 ``kcl_late_NN.png`` (frames 50-99, half size, 25 per sheet).
 
-``--write-templates`` (re)writes the phantom preset's marker templates
+``--write-templates`` (re)writes the marker templates of ``data/presets/phantom_templates.json``
 (``data/templates/phantom_<scenario>_<short|tip>.png``): per scenario and marker kind, the mean
 of the 7 x 7 px patches of the display frames (seed 0) centred on the truth's markers that are
 at least 3 mm from the wall, as a user would cut templates where they see markers.
@@ -254,7 +254,7 @@ def main() -> None:
     parser.add_argument("--kcl", action="store_true", help="also run the kcl preset on the real series")
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "bench-output", help="folder for pictures")
     parser.add_argument("--write-templates", action="store_true",
-                        help="rewrite the phantom preset's templates in data/templates first")
+                        help="rewrite the templates of data/presets/phantom_templates.json first")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     if args.write_templates:
