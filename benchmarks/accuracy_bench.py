@@ -15,9 +15,14 @@ mask outline (blue), the truth markers (green circles), the markers hidden from 
 crosses) and each matched pair joined.
 
 ``--kcl`` runs the kcl preset over the real series (``../shared/data/kcl_tse_wire``), prints how
-many markers each frame gave and writes contact sheets of the lower aorta of each frame with
-its detections: ``kcl_early_NN.png`` (frames 0-30, eight per sheet, from frame NN) and
-``kcl_late_NN.png`` (frames 50-99, half size, 25 per sheet).
+many markers each frame gave, scores them against a reference (below) and writes contact sheets
+of the lower aorta of each frame with its detections: ``kcl_early_NN.png`` (frames 0-30, eight
+per sheet, from frame NN) and ``kcl_late_NN.png`` (frames 50-99, half size, 25 per sheet). The
+reference, written to ``kcl_reference_truth.json``, locates the voids the wire adds to each frame
+by background subtraction: the frame minus the median of frames 60-99 (the wire has left),
+minima of a difference of Gaussians (1 and 3 px) darker than 15 gray levels, in the lower aorta
+(x 110-210, y 125-270 px). It uses what the chain never sees (later frames) and is only a check
+of where markers are, confirmed by eye on the contact sheets.
 
 ``--write-templates`` (re)writes the marker templates of ``data/presets/phantom_templates.json``
 (``data/templates/phantom_<scenario>_<short|tip>.png``): per scenario and marker kind, the mean
@@ -189,7 +194,37 @@ def _sheet(tiles: list[np.ndarray], columns: int) -> np.ndarray:
     return sheet
 
 
+KCL_BACKGROUND_FRAMES = range(60, 100)
+KCL_REGION = (110, 125, 210, 270)  # x0, y0, x1, y1 px: the lower aorta
+KCL_DEPTH_GRAY = 15.0
+
+
+def kcl_reference(scan):
+    """Reference marker positions in the real series by background subtraction (module docstring)."""
+    from utmr.points import empty_points_for_scan
+
+    background = np.median(np.stack([scan.display(i).astype(np.float32) for i in KCL_BACKGROUND_FRAMES]), axis=0)
+    lumen = cv2.erode((cv2.GaussianBlur(background, (0, 0), 1.5) > 60).astype(np.uint8), np.ones((3, 3), np.uint8))
+    x0, y0, x1, y1 = KCL_REGION
+    region = np.zeros(lumen.shape, bool)
+    region[y0 + 1:y1, x0 + 1:x1] = True
+    truth = empty_points_for_scan(scan, "truth")
+    for i, frame in enumerate(truth.frames):
+        d = scan.display(i).astype(np.float32) - background
+        dog = cv2.GaussianBlur(d, (0, 0), 1.0) - cv2.GaussianBlur(d, (0, 0), 3.0)
+        found = (dog <= cv2.erode(dog, np.ones((5, 5), np.uint8))) & (dog < -KCL_DEPTH_GRAY) & lumen.astype(bool) & region
+        points = []
+        for y, x in zip(*np.nonzero(found)):
+            w = np.clip(-dog[y - 1:y + 2, x - 1:x + 2], 0, None)
+            yy, xx = np.mgrid[y - 1:y + 2, x - 1:x + 2]
+            points.append(((w * xx).sum() / w.sum(), (w * yy).sum() / w.sum()))
+        frame.points, frame.status = np.array(points, float).reshape(-1, 2), None
+    truth.extra = {"generator": "benchmarks/accuracy_bench.py kcl_reference (background subtraction)"}
+    return truth
+
+
 def kcl_look(out_dir: Path) -> None:
+    from utmr.points import save_points
     from utmr.scan import read_scan
 
     scan = read_scan(KCL)
@@ -200,8 +235,17 @@ def kcl_look(out_dir: Path) -> None:
     for start in range(0, len(counts), 25):
         print(f"  frames {start:>2}-{min(start + 24, len(counts) - 1):>2}: "
               + " ".join(f"{c}" for c in counts[start:start + 25]))
-    box = (115, 125, 205, 305)  # the lower aorta down to the bright spot, x0, y0, x1, y1 px
+    reference = kcl_reference(scan)
     out_dir.mkdir(parents=True, exist_ok=True)
+    save_points(reference, out_dir / "kcl_reference_truth.json", force=True)
+    score = score_run(reference, detections, cutoff_mm=CUTOFF_MM)
+    t = score.totals
+    print(f"  against the background-subtraction reference ({t.n_truth} voids in frames "
+          f"{min(i for i, f in enumerate(reference.frames) if len(f.points))}-"
+          f"{max(i for i, f in enumerate(reference.frames) if len(f.points))}): recall {t.recall:.3f}, "
+          f"precision {t.precision:.3f}, F1 {t.f1:.3f}, mean error {score.error.mean_mm:.3f} mm; "
+          f"{sum(counts[50:])} detections in frames 50-99")
+    box = (115, 125, 205, 305)  # the lower aorta down to the bright spot, x0, y0, x1, y1 px
     for name, frames, per_sheet, shrink in (("early", range(0, 31), 8, 1), ("late", range(50, 100), 25, 2)):
         frames = list(frames)
         for first in range(0, len(frames), per_sheet):
