@@ -7,7 +7,7 @@ import re
 import cv2
 import numpy as np
 import pytest
-from PyQt5.QtCore import QPoint, Qt
+from PyQt5.QtCore import QEvent, QObject, QPoint, Qt
 
 from utmr.gui import dialogs
 from utmr.gui.app import phantom_preset
@@ -324,3 +324,43 @@ def test_processing_can_be_switched_off_for_plain_playback(player, qtbot):
     player.seek(3)
     assert "chain is off" in player.processedTitle.text()
     assert np.array_equal(player.processedView.image(), player.originalView.image())
+
+
+class ResizeCounter(QObject):
+    """Counts resize events of the viewports it watches; past ``limit`` it turns their scroll
+    bars off, so that views toggling them for ever fail the test instead of hanging it."""
+
+    def __init__(self, views, limit=60):
+        super().__init__()
+        self.views, self.limit, self.count, self.blown = views, limit, 0, False
+        for view in views:
+            view.viewport().installEventFilter(self)
+
+    def eventFilter(self, obj, event):
+        if event.type() == QEvent.Resize:
+            self.count += 1
+            if self.count >= self.limit and not self.blown:
+                self.blown = True
+                for view in self.views:
+                    view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+                    view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        return False
+
+
+def test_fitted_views_settle_at_every_window_size(player, window, qtbot):
+    settle(player, qtbot)
+    views = player.image_views()
+    assert all(v.horizontalScrollBarPolicy() == Qt.ScrollBarAsNeeded for v in views)  # no workaround
+    counter = ResizeCounter(views)
+    restless = []
+    # sizes at which the fitted views of the old ImageView toggled their scroll bars for ever
+    for width, height in [(1164, 913), (1199, 958), (1262, 931), (1290, 976), (1367, 967), (1500, 950)]:
+        window.resize(width, height)
+        qtbot.wait(30)
+        counter.count = 0
+        qtbot.wait(60)
+        if counter.count:
+            restless.append((width, height, counter.count))
+        assert all(v.is_fitted() for v in views)
+        assert not any(v.horizontalScrollBar().isVisible() or v.verticalScrollBar().isVisible() for v in views)
+    assert not counter.blown and restless == []

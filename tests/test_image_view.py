@@ -3,7 +3,7 @@ drag, overlays. Real mouse, wheel and key events are sent to the view's viewport
 
 import numpy as np
 import pytest
-from PyQt5.QtCore import QPoint, QPointF, Qt
+from PyQt5.QtCore import QEvent, QObject, QPoint, QPointF, Qt
 from PyQt5.QtGui import QWheelEvent, QMouseEvent
 from PyQt5.QtTest import QTest
 from PyQt5.QtWidgets import QApplication, QWidget
@@ -282,3 +282,86 @@ def test_cursor_moved_reports_image_coordinates(view):
     view.cursor_moved.connect(lambda x, y: moves.append((x, y)))
     send_move(view.viewport(), QPoint(77, 66))
     assert moves[-1] == pytest.approx(hand_image_xy(view, 77, 66))
+
+
+class ResizeFuse(QObject):
+    """Counts the viewport's resize events; past ``limit`` in a row it switches the view's scroll
+    bars off (recording the size) so that a view that would toggle them for ever fails the test
+    instead of hanging it."""
+
+    def __init__(self, view, limit=40):
+        super().__init__(view)
+        self.view, self.limit, self.count, self.blown = view, limit, 0, []
+        view.viewport().installEventFilter(self)
+
+    def eventFilter(self, obj, event):
+        if event.type() == QEvent.Resize:
+            self.count += 1
+            if self.count == self.limit:
+                self.blown.append((self.view.width(), self.view.height()))
+                self.view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+                self.view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
+        return False
+
+    def rearm(self):
+        self.count = 0
+        self.view.setHorizontalScrollBarPolicy(Qt.ScrollBarAsNeeded)
+        self.view.setVerticalScrollBarPolicy(Qt.ScrollBarAsNeeded)
+
+
+# With a 320 x 320 image the scroll bars of a fitted view used to toggle for ever at these sizes
+# (the scene rect's padding was taken from the current viewport, which a scroll bar shrinks).
+USED_TO_OSCILLATE = [(150, 194), (120, 124), (121, 175), (122, 220), (120, 292), (121, 391)]
+SIZES = USED_TO_OSCILLATE + [(w, h) for w in range(120, 480, 29) for h in (123, 201, 302, 399)]
+
+
+@pytest.mark.parametrize("shape", [(320, 320), (280, 360), (40, 60)])
+def test_fitted_view_settles_at_every_size_without_scroll_bars(qtbot, shape):
+    view = ImageView()
+    qtbot.addWidget(view)
+    view.show()
+    qtbot.waitExposed(view)
+    fuse = ResizeFuse(view)
+    fits = []
+    view.zoom_changed.connect(fits.append)
+    view.set_image(np.zeros(shape, np.uint8))
+    restless, with_bars, cut = [], [], []
+    for width, height in SIZES:
+        fuse.rearm()
+        view.resize(width, height)
+        qtbot.wait(2)
+        fuse.count, fits[:] = 0, []
+        qtbot.wait(15)
+        if fuse.count or fits:
+            restless.append((width, height, fuse.count, len(fits)))
+        assert view.is_fitted()
+        if view.horizontalScrollBar().isVisible() or view.verticalScrollBar().isVisible():
+            with_bars.append((width, height))
+        shown = view.visible_image_rect()
+        if not (shown.left() <= -0.5 and shown.top() <= -0.5
+                and shown.right() >= shape[1] - 0.5 and shown.bottom() >= shape[0] - 0.5):
+            cut.append((width, height))
+    assert fuse.blown == [] and restless == []
+    assert with_bars == []
+    assert cut == [], "a fitted view must show the whole image"
+
+
+@pytest.mark.parametrize("zoom", [0.5, 1.1, 2.0])
+def test_zoomed_view_settles_at_every_size(qtbot, zoom):
+    view = ImageView()
+    qtbot.addWidget(view)
+    view.show()
+    qtbot.waitExposed(view)
+    fuse = ResizeFuse(view)
+    view.set_image(np.zeros((320, 320), np.uint8))
+    view.set_zoom(zoom)
+    for width, height in SIZES:
+        fuse.rearm()
+        view.resize(width, height)
+        qtbot.wait(2)
+        fuse.count = 0
+        qtbot.wait(15)
+        assert fuse.count == 0, (width, height)
+        needs_h = 320 * zoom > view.maximumViewportSize().width()
+        assert not needs_h or view.horizontalScrollBar().isVisible()
+    assert fuse.blown == []

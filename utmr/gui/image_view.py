@@ -60,6 +60,7 @@ from PyQt5.QtWidgets import (
     QGraphicsScene,
     QGraphicsSimpleTextItem,
     QGraphicsView,
+    QStyle,
 )
 
 MIN_ZOOM = 0.05
@@ -67,6 +68,8 @@ MAX_ZOOM = 64.0
 ZOOM_STEP = 1.25
 CLICK_TOLERANCE_PX = 4
 SHAPES = ("circle", "cross", "plus", "square", "diamond")
+_EDGE_EPS = 1e-6
+"""Screen px by which a padded scene rect starts before its padding (see ``_update_scene_rect``)."""
 
 
 def to_qcolor(color) -> QColor:
@@ -338,18 +341,57 @@ class ImageView(QGraphicsView):
         self._update_scene_rect()
 
     def _update_scene_rect(self) -> None:
+        """Pad the scene rect by whole screen pixels so that an image smaller than the viewport
+        is centred, without letting the padding bring up a scroll bar.
+
+        The padding depends only on the zoom and :meth:`maximumViewportSize` (the viewport
+        without scroll bars), never on the current viewport: a padding taken from the current
+        viewport changes when a scroll bar appears or goes, which resizes the viewport, which
+        changes the padding again, so at some sizes the bars toggled for ever. The scroll bars
+        the unpadded image needs are predicted with QGraphicsView's own rule, the padding fills
+        what is left, and the padded rect ends half a screen pixel short of the viewport's edge
+        so that rounding in Qt's mapping never makes it overflow. Qt truncates the centring
+        indent to whole pixels toward zero, so the rect starts a hair (:data:`_EDGE_EPS` screen
+        px) before the padding: an indent of 0.9999999 px would otherwise become 0.
+        """
         size = self.image_size()
         if size is None:
             return
         factor = self.zoom()
-        view = self.viewport().size()
-        pad_x = max(0, (view.width() - int(np.ceil(size[0] * factor))) // 2)
-        pad_y = max(0, (view.height() - int(np.ceil(size[1] * factor))) // 2)
+        shown = self.transform().mapRect(QRectF(-0.5, -0.5, size[0], size[1]))
+        width, height = self._viewport_space(shown.width(), shown.height())
+        pad_x = max(0, (width - int(np.ceil(shown.width()))) // 2)
+        pad_y = max(0, (height - int(np.ceil(shown.height()))) // 2)
+        lead_x = pad_x + _EDGE_EPS if pad_x else 0.0
+        lead_y = pad_y + _EDGE_EPS if pad_y else 0.0
+        tail_x = pad_x - 0.5 if pad_x else 0.0
+        tail_y = pad_y - 0.5 if pad_y else 0.0
         rect = QRectF(
-            -0.5 - pad_x / factor, -0.5 - pad_y / factor, size[0] + 2 * pad_x / factor, size[1] + 2 * pad_y / factor
+            -0.5 - lead_x / factor,
+            -0.5 - lead_y / factor,
+            size[0] + (lead_x + tail_x) / factor,
+            size[1] + (lead_y + tail_y) / factor,
         )
         if rect != self.sceneRect():
             self.setSceneRect(rect)
+
+    def _viewport_space(self, content_width: float, content_height: float) -> tuple[int, int]:
+        """``(width, height)`` of the viewport once the scroll bars that content of this size
+        (screen px) needs are shown, by QGraphicsView's rule for "as needed" bars."""
+        available = self.maximumViewportSize()
+        width, height = available.width(), available.height()
+        extent = self.style().pixelMetric(QStyle.PM_ScrollBarExtent, None, self)
+        if self.style().styleHint(QStyle.SH_ScrollView_FrameOnlyAroundContents, None, self):
+            extent += 2 * self.frameWidth()
+        h_as_needed = self.horizontalScrollBarPolicy() == Qt.ScrollBarAsNeeded
+        v_as_needed = self.verticalScrollBarPolicy() == Qt.ScrollBarAsNeeded
+        h_bar = h_as_needed and content_width > width
+        v_bar = v_as_needed and content_height > height
+        if h_bar and v_as_needed and content_height > height - extent:
+            v_bar = True
+        if v_bar and h_as_needed and content_width > width - extent:
+            h_bar = True
+        return width - (extent if v_bar else 0), height - (extent if h_bar else 0)
 
     def fit_to_window(self) -> None:
         """Fit the whole image in the window; the fit is kept on resize until the next zoom."""

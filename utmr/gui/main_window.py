@@ -108,7 +108,7 @@ SHORTCUTS_HELP = """<h3>Keyboard shortcuts</h3>
 <tr><td>click</td><td>set the flood-fill seed (player)</td></tr>
 <tr><td>Ctrl+wheel, + / -</td><td>zoom about the cursor</td></tr>
 <tr><td>F / 1</td><td>fit / 100 %</td></tr>
-<tr><td>middle drag, wheel</td><td>pan (in the labeller also Space+drag and the scroll bars)</td></tr>
+<tr><td>middle drag, wheel, scroll bars</td><td>pan (in the labeller also Space+drag)</td></tr>
 </table>"""
 
 

@@ -181,12 +181,6 @@ class PlayerPage(QWidget):
     # -- set-up --------------------------------------------------------------------------------
 
     def _setup_views(self) -> None:
-        for view in self.image_views():
-            # Scroll bars that appear as needed can toggle for ever at some window sizes while a
-            # view is fitted (each toggle resizes the viewport and refits it); panning works
-            # without them (middle drag, wheel, zoom about the cursor).
-            view.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
-            view.setVerticalScrollBarPolicy(Qt.ScrollBarAlwaysOff)
         link_views(self.originalView, self.processedView)
         plot = self.plotView
         plot.setBackground("w")
