@@ -8,7 +8,8 @@ Data flow::
     input -> slicing -> filter -> edges -> morphology -> mask (flood fill from the seed)
     mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
         low-pass only over the mask's bounding box: outside it the masked image is constant)
-    second_pass -> templates (in the mask's bounding box), blobs (in the mask)
+    second_pass -> templates (in the mask's bounding box), blobs (in the mask), dog (the
+        difference-of-Gaussians voids, in the mask; off by default)
     -> grouping -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
@@ -43,7 +44,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
-from utmr.pipeline import grouping, markers, risk, tip_angle, walls, wire
+from utmr.pipeline import dog, grouping, markers, risk, tip_angle, walls, wire
 from utmr.pipeline.edges import canny_edges
 from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
@@ -180,7 +181,9 @@ class Chain:
              lambda: self._match(p, outs["second_pass"].value, outs["mask"].value, template_state))
         step("blobs", ("second_pass", "mask"), None,
              lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
-        step("grouping", ("templates", "blobs"), spacing, lambda: self._grouping(p, outs, spacing))
+        step("dog", ("second_pass", "mask"), None,
+             lambda: self._dog(p, outs["second_pass"].value, outs["mask"].value))
+        step("grouping", ("templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
         step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
         step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
@@ -345,8 +348,24 @@ class Chain:
         return _Out(markers.Candidates(found.xy[keep], found.score[keep], found.source[keep], found.size_px[keep]))
 
     @staticmethod
+    def _dog(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
+        if not p.enabled("dog"):
+            return _Out(markers.Candidates.empty(), OFF)
+        if p.enabled("mask") and m.mask is None:
+            return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
+        s = p["dog"]
+        try:
+            found = dog.detect_dog(image, sigma_small_px=s["sigma_small_px"], sigma_large_px=s["sigma_large_px"],
+                                   threshold=s["threshold"], min_separation_px=s["min_separation_px"],
+                                   max_elongation=s["max_elongation"],
+                                   roi=m.bbox, mask=m.mask)
+        except ValueError as error:
+            return _Out(markers.Candidates.empty(), str(error))
+        return _Out(found)
+
+    @staticmethod
     def _grouping(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
-        cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value)
+        cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value, outs["dog"].value)
         if not p.enabled("grouping"):
             return _Out(grouping.Markers(cands.xy, cands.score, np.ones(len(cands), int), cands.size_px), OFF)
         s = p["grouping"]
@@ -440,7 +459,9 @@ class Chain:
         found = outs["grouping"].value
         angle = outs["tip"].value
         colors = outs["risk"].value
-        template_c, blob_c = outs["templates"].value, outs["blobs"].value
+        # FrameResult keeps the DoG candidates with the blobs' (source tells them apart)
+        template_c = outs["templates"].value
+        blob_c = markers.Candidates.concat(outs["blobs"].value, outs["dog"].value)
 
         def overlay() -> np.ndarray:
             if fitted is None:

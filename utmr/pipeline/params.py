@@ -12,7 +12,8 @@ A preset file is versioned JSON::
 
 ``name`` and ``description`` are optional; everything else is required, except parameters the
 schema declares ``required=False`` (added after presets were first written), which take their
-default when missing. Loading refuses unknown keys, missing keys, wrong types and out-of-range
+default when missing, and stages the schema declares ``required=False``, which take their
+defaults when missing. Loading refuses unknown keys, missing keys, wrong types and out-of-range
 values with a :class:`PresetError` naming the file and the field
 (``kcl.json: stages.edges.low_threshold: 1200 is above the maximum 1000``).
 Template image paths are written relative to the preset file and resolved against it on
@@ -128,7 +129,8 @@ class Params(Mapping):
                     description: str | None = None) -> dict:
         """The preset document (JSON-ready). Template paths are made relative to the folder
         ``relative_to`` when given, else written as held (absolute). Parameters declared
-        ``required=False`` are left out while at their default, so presets written before they
+        ``required=False`` are left out while at their default, and so are stages declared
+        ``required=False`` while wholly at their defaults, so presets written before they
         existed stay as they are when saved again."""
         doc: dict[str, Any] = {"format": FORMAT, "version": VERSION}
         if name is not None:
@@ -142,7 +144,9 @@ class Params(Mapping):
             for p in stage.params:
                 if p.required or values[p.name] != p.validate(p.default):
                     out[p.name] = p.to_json(values[p.name], relative_to)
-            stages[stage.name] = out
+            if stage.required or values["enabled"] != stage.default_enabled or any(
+                    values[p.name] != p.validate(p.default) for p in stage.params):
+                stages[stage.name] = out
         doc["stages"] = stages
         return doc
 
@@ -226,9 +230,10 @@ def _validate_stages(stages: Any, source: str, base_dir: Path | None) -> dict[st
     out = {}
     for stage in SCHEMA:
         where = f"stages.{stage.name}"
-        if stage.name not in stages:
+        if stage.name not in stages and stage.required:
             raise PresetError(f"{source}: {where}: missing")
-        given = stages[stage.name]
+        given = stages[stage.name] if stage.name in stages else dict(
+            [("enabled", stage.default_enabled)] + [(p.name, p.default) for p in stage.params])
         if not isinstance(given, Mapping):
             raise PresetError(f"{source}: {where}: not an object of parameters")
         known = ("enabled",) + stage.names

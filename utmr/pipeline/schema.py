@@ -113,7 +113,9 @@ class Stage:
     ``label`` for people, a ``help`` line and its ``params``. ``ordered`` lists groups of
     parameters whose values must not decrease in the order given (``strict_order``: must
     increase, e.g. ``danger_mm < medium_mm < safe_mm``).
-    ``default_enabled`` is whether the stage is on in :meth:`Params.defaults`."""
+    ``default_enabled`` is whether the stage is on in :meth:`Params.defaults`. ``required=False``
+    marks a stage added after presets were first written: a preset without it loads with the
+    stage at its defaults."""
 
     name: str
     label: str
@@ -121,6 +123,7 @@ class Stage:
     params: tuple[Param, ...]
     can_disable: bool = True
     default_enabled: bool = True
+    required: bool = True
     ordered: tuple[tuple[str, ...], ...] = ()
     strict_order: bool = False
 
@@ -428,6 +431,26 @@ SCHEMA: tuple[Stage, ...] = (
            ],
            ordered=(("min_circularity", "max_circularity"), ("min_convexity", "max_convexity"),
                     ("min_inertia", "max_inertia"))),
+    _stage("dog", "Local-contrast voids (DoG)",
+           "Dark spots as local maxima of a difference of Gaussians (large blur minus small "
+           "blur) in the mask's bounding box, kept inside the mask; finds faint voids in an "
+           "uneven lumen.",
+           [
+               _p("sigma_small_px", "float", 0.7, 0.3, 10.0, 0.1, unit="px",
+                 help="Standard deviation of the small Gaussian (about the void's radius / 1.4)."),
+               _p("sigma_large_px", "float", 2.0, 0.5, 30.0, 0.1, unit="px",
+                 help="Standard deviation of the large Gaussian (the surroundings' level)."),
+               _p("threshold", "float", 6.0, 0.0, 255.0, 0.5, unit="gray levels",
+                 help="Least DoG response (how much darker than its surroundings) of a candidate."),
+               _p("min_separation_px", "int", 2, 1, 20, 1, unit="px",
+                 help="A candidate is the largest response within this many px along x and y."),
+               _p("max_elongation", "float", 10.0, 1.0, 100.0, 0.5,
+                 help="Largest ratio of the response's principal curvatures at a candidate "
+                 "(1 = round spot; larger lets ridges along dark lines, such as a wall's rim, "
+                 "through)."),
+           ],
+           default_enabled=False, required=False, ordered=(("sigma_small_px", "sigma_large_px"),),
+           strict_order=True),
     _stage("grouping", "Grouping",
            "Candidates closer than a distance are one marker at their score-weighted centroid.",
            [

@@ -1,0 +1,143 @@
+"""Known-answer tests of the difference-of-Gaussians marker detector (utmr.pipeline.dog)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from utmr.pipeline.dog import DOG_SOURCE, detect_dog
+from utmr.pipeline.markers import detect_blobs
+
+KW = dict(sigma_small_px=0.7, sigma_large_px=2.0, min_separation_px=2)
+
+
+def _disc_image(shape, centres, depths, radius=1.5, background=None, supersample=8):
+    """Float image: ``background`` (default 200) minus discs of ``depth`` gray levels at the
+    sub-pixel ``centres`` [x, y], drawn by area coverage (supersampled)."""
+    rows, cols = shape
+    img = np.full(shape, 200.0) if background is None else np.array(background, float)
+    offs = (np.arange(supersample) + 0.5) / supersample - 0.5
+    yy, xx = np.mgrid[0:rows, 0:cols].astype(float)
+    for (cx, cy), depth in zip(centres, depths):
+        cover = np.zeros(shape)
+        for oy in offs:
+            for ox in offs:
+                cover += np.hypot(xx + ox - cx, yy + oy - cy) <= radius
+        img -= depth * cover / supersample**2
+    return img
+
+
+def _nearest(found_xy, xy):
+    d = np.hypot(*(found_xy - np.asarray(xy)).T)
+    return d.min() if len(d) else np.inf
+
+
+def test_finds_dark_discs_at_subpixel_positions():
+    centres = [(10.3, 12.6), (25.75, 9.2), (18.5, 27.45), (34.1, 30.9)]
+    img = np.clip(np.rint(_disc_image((40, 44), centres, [80] * 4)), 0, 255).astype(np.uint8)
+    found = detect_dog(img, threshold=5.0, **KW)
+    assert len(found) == 4
+    for c in centres:
+        assert _nearest(found.xy, c) < 0.15
+    assert np.all(found.source == DOG_SOURCE)
+    assert np.all((found.score > 0) & (found.score <= 1))
+
+
+def _isolating_threshold(img, xy, radius=3.0):
+    """The least global threshold t whose dark region (img < t) has a connected part holding
+    the pixel at ``xy`` and lying within ``radius`` px of it, or None if no t does."""
+    cx, cy = (int(round(v)) for v in xy)
+    for t in range(1, 256):
+        dark = (img < t).astype(np.uint8)
+        if not dark[cy, cx]:
+            continue
+        _, labels = cv2.connectedComponents(dark, connectivity=8)
+        ys, xs = np.nonzero(labels == labels[cy, cx])
+        if np.hypot(xs - xy[0], ys - xy[1]).max() <= radius:
+            return t
+    return None
+
+
+def test_faint_disc_on_ramp_found_where_a_global_threshold_fails():
+    rows, cols = 30, 40
+    x = np.arange(cols, dtype=float)
+    ramp = np.tile(np.clip(60.0 + 15.0 * (x - 10.0), 60.0, 250.0), (rows, 1))
+    centre = (16.53, 15.4)
+    img = np.clip(np.rint(_disc_image((rows, cols), [centre], [30], background=ramp)), 0, 255).astype(np.uint8)
+    # the void is no darker than the ramp 2 px to its left: every global threshold that takes
+    # it in joins it to the dark side, so the blob detector finds nothing
+    assert _isolating_threshold(img, centre) is None
+    blobs = detect_blobs(img, min_threshold=10, max_threshold=250, threshold_step=5, min_area=3, max_area=40,
+                         min_circularity=0.5, min_convexity=0.6, min_inertia=0.3)
+    assert len(blobs) == 0
+    # away from the ramp's foot at x = 10 (a kink the DoG sees as a dark line)
+    found = detect_dog(img, threshold=4.0, roi=(13, 0, cols, rows), **KW)
+    assert len(found) == 1
+    assert _nearest(found.xy, centre) < 0.15
+
+
+def test_threshold_excludes_weak_voids():
+    centres = [(10.0, 10.0), (30.0, 10.0)]
+    img = np.clip(np.rint(_disc_image((20, 40), centres, [60, 8])), 0, 255).astype(np.uint8)
+    low = detect_dog(img, threshold=1.0, **KW)
+    assert len(low) == 2
+    high = detect_dog(img, threshold=6.0, **KW)
+    assert len(high) == 1
+    assert _nearest(high.xy, centres[0]) < 0.15
+    weak = np.argmax(np.hypot(*(low.xy - np.array(centres[0])).T))
+    assert low.score[weak] < high.score[0]
+
+
+def test_roi_and_mask_are_respected():
+    centres = [(8.0, 8.0), (24.0, 8.0), (8.0, 24.0), (24.0, 24.0)]
+    img = np.clip(np.rint(_disc_image((32, 32), centres, [70] * 4)), 0, 255).astype(np.uint8)
+    in_roi = detect_dog(img, threshold=5.0, roi=(0, 0, 16, 32), **KW)
+    assert sorted(np.round(in_roi.xy).tolist()) == [[8, 8], [8, 24]]
+    mask = np.zeros(img.shape, bool)
+    mask[16:, :] = True
+    in_mask = detect_dog(img, threshold=5.0, mask=mask, **KW)
+    assert sorted(np.round(in_mask.xy).tolist()) == [[8, 24], [24, 24]]
+    both = detect_dog(img, threshold=5.0, roi=(16, 0, 32, 32), mask=mask, **KW)
+    assert np.round(both.xy).tolist() == [[24, 24]]
+
+
+def test_flat_image_and_bad_arguments():
+    assert len(detect_dog(np.full((20, 20), 128, np.uint8), threshold=1.0, **KW)) == 0
+    with pytest.raises(ValueError, match="sigma"):
+        detect_dog(np.zeros((10, 10)), sigma_small_px=2.0, sigma_large_px=1.0, threshold=1.0, min_separation_px=2)
+    with pytest.raises(ValueError, match="mask shape"):
+        detect_dog(np.zeros((10, 10)), threshold=1.0, mask=np.ones((5, 5), bool), **KW)
+
+
+def test_elongated_ridge_dropped_round_spot_kept():
+    img = np.full((30, 40), 200.0)
+    img[:, 30] -= 40.0 + 10.0 * np.cos(2 * np.pi * np.arange(30) / 20.0)  # a dark line, darkest at y = 20
+    img = np.clip(np.rint(_disc_image((30, 40), [(12.2, 15.3)], [60], background=img)), 0, 255).astype(np.uint8)
+    loose = detect_dog(img, threshold=5.0, max_elongation=1000.0, roi=(4, 4, 36, 26), **KW)
+    assert np.any(np.hypot(loose.xy[:, 0] - 30, loose.xy[:, 1] - 20) < 0.5)
+    strict = detect_dog(img, threshold=5.0, max_elongation=3.0, roi=(4, 4, 36, 26), **KW)
+    assert len(strict) == 1 and _nearest(strict.xy, (12.2, 15.3)) < 0.15
+
+
+def test_chain_stage_off_by_default_on_from_a_preset_and_old_presets_load():
+    from utmr.pipeline import Chain
+    from utmr.pipeline.params import Params
+
+    defaults = Params.defaults()
+    assert not defaults.enabled("dog")
+    doc = defaults.to_document()
+    assert "dog" not in doc["stages"]  # at its defaults the stage is left out, as presets before it
+    assert Params.from_document(doc) == defaults
+    on = defaults.replace({"dog.enabled": True, "dog.threshold": 5.0, "mask.enabled": False,
+                           "blobs.enabled": False, "templates.enabled": False})
+    doc = on.to_document()
+    assert doc["stages"]["dog"]["enabled"] is True and Params.from_document(doc) == on
+    centres = [(10.3, 12.6), (25.75, 9.2), (18.5, 27.45)]
+    img = np.clip(np.rint(_disc_image((40, 44), centres, [80] * 3)), 0, 255).astype(np.uint8)
+    result = Chain(on).run(img)
+    assert "dog" not in result.reasons
+    assert np.all(result.blob_candidates.source == DOG_SOURCE) and len(result.blob_candidates) == 3
+    assert len(result.markers.xy) == 3
+    for c in centres:
+        assert _nearest(result.markers.xy, c) < 0.15
+    off = Chain(defaults.replace({"mask.enabled": False, "blobs.enabled": False, "templates.enabled": False})).run(img)
+    assert off.reasons["dog"] == "switched off" and len(off.blob_candidates) == 0
