@@ -246,7 +246,8 @@ class Chain:
                                          threshold=s["auto_threshold"]), "auto"
             mask = flood_fill_mask(contour, seed, edge_map=edge_map, tolerance=s["tolerance"],
                                    connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
-                                   min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"])
+                                   min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"],
+                                   grow_px=s["grow_px"])
         except ValueError as error:
             return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
         masked = apply_mask(target, mask, outside=s["outside"])

@@ -372,6 +372,9 @@ SCHEMA: tuple[Stage, ...] = (
                _p("close_px", "int", 0, 0, 31, 1, unit="px",
                  help="Close the filled region with a disc of this size (takes in marker voids "
                  "that touch the wall); 0 = off."),
+               _p("grow_px", "int", 0, 0, 15, 1, unit="px", required=False,
+                 help="Dilate the final mask by this many px (takes in voids touching the wall); "
+                 "0 = off."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",

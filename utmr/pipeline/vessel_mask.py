@@ -82,14 +82,16 @@ def _closed(box: np.ndarray, size: int) -> np.ndarray:
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
                     connectivity: int = 4, close_px: int = 0, holes: bool = True, min_area_px: int = 1,
-                    max_area_fraction: float = 1.0) -> np.ndarray:
+                    max_area_fraction: float = 1.0, grow_px: int = 0) -> np.ndarray:
     """The vessel mask (2-D bool) grown from ``seed_xy`` in a uint8 ``image``.
 
     ``edge_map``: ``image`` is a contour map (nonzero = contour) and the zero pixels connected
     to the seed are filled; else the pixels within ``tolerance`` gray levels of the seed's.
     ``connectivity`` is 4 or 8. ``close_px`` > 0 closes the filled region with an elliptic
     kernel of that size (px), which takes in notches where a marker void touches the wall;
-    ``holes`` then fills holes in the result. Raises :class:`MaskError` (see the module
+    ``holes`` then fills holes in the result; ``grow_px`` > 0 then dilates it with a disc of
+    radius ``grow_px`` px (takes in the dark rim along the wall and the voids touching it; the
+    area checks see the grown mask). Raises :class:`MaskError` (see the module
     docstring). The closing and the hole filling work on the fill's bounding box (grown by the
     kernel size): nothing outside it can change.
     """
@@ -111,11 +113,15 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
             "the seed is outside every closed contour, or the contour is open"
         )
     closing = int(close_px) if close_px > 1 else 0
-    x0, y0, x1, y1 = _grown_box(rect, closing, (rows, cols))
+    grow = max(int(grow_px), 0)
+    x0, y0, x1, y1 = _grown_box(rect, closing + grow, (rows, cols))
     box = ff[1 + y0:1 + y1, 1 + x0:1 + x1]
     if closing:
         box = _closed(box, closing)
     box = _filled(box) if holes else box.view(bool)
+    if grow:
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
+        box = cv2.dilate(box.view(np.uint8), disc).view(bool)
     area = int(np.count_nonzero(box))
     if area < min_area_px:
         raise MaskError(f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) has only {area} px "
