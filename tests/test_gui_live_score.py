@@ -328,3 +328,36 @@ def test_real_chain_on_the_phantom(qtbot, screenshot_dir):
     qtbot.waitExposed(host)
     view.fit_to_window()
     host.grab().save(str(screenshot_dir / "live_score.png"))
+
+
+def test_progress_bar_counts_the_scans_frames_and_is_blank_when_idle(qtbot):
+    truth = _truth(n_frames=3)
+    panel = LiveScorePanel(detector=FakeDetector(truth, {"good": [TRUTH_XY] * 3}))
+    qtbot.addWidget(panel)
+    bar = panel.progressBar
+    assert not bar.isTextVisible() and bar.value() == 0  # nothing runs: no "0/100"
+    panel.set_scan(_scan(n_frames=3))
+    panel.params_changed("good")
+    assert not bar.isTextVisible()  # no truth, no run
+    with qtbot.waitSignal(panel.scan_score_changed, check_params_cb=lambda r: r is not None, timeout=10_000):
+        panel.set_truth(truth)
+    assert bar.isTextVisible() and bar.text() == "3/3 frames scored" and bar.maximum() == 3
+    panel.clear_truth()
+    assert not bar.isTextVisible() and bar.value() == 0
+
+
+def test_truth_that_comes_with_the_scan_is_scored_at_once(qtbot):
+    truth = _truth()
+    panel = LiveScorePanel(detector=FakeDetector(truth, {"good": [TRUTH_XY] * 3}))
+    qtbot.addWidget(panel)
+    panel.params_changed("good")
+    with qtbot.waitSignal(panel.scan_score_changed, check_params_cb=lambda r: r is not None, timeout=10_000):
+        panel.set_scan(_scan(), truth, "the phantom's own truth")
+    assert panel.truthLabel.text() == "truth: the phantom's own truth (3/3 frames labelled, 9 points)"
+    assert panel.scanRecall.text() == "100.0 %"
+    panel.frame_result(0, MARKERS_XY)
+    assert panel.frameRecall.text() == "66.7 %"
+    other = _scan()
+    other.name = "other"
+    panel.set_scan(other)  # another scan without its own truth: the phantom's no longer applies
+    assert panel.live is None and "No truth file" in panel.truthLabel.text()

@@ -157,6 +157,9 @@ def test_workbench_starts_on_the_phantom_with_its_preset(qtbot, settings, monkey
     assert window.session.params == params and window.session.preset_name == name
     assert not window.session.modified
     assert window.isVisible() and window.current_key() == "player"
+    live = window.page("player").live_score
+    assert live.live is not None and live.live.truth.n_frames == window.session.scan.n_frames
+    assert "phantom's own truth" in live.truthLabel.text()
     close(window, monkeypatch)
 
 
@@ -171,7 +174,7 @@ def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot, sc
     window.show_page("compare")
     qtbot.wait(50)
     assert window.page("compare")._scan is small_phantom()
-    window.grab().save(str(screenshot_dir / "compare_page.png"))
+    window.grab().save(str(screenshot_dir / "main_window_compare.png"))
 
 
 def test_shortcut_help_lists_the_keys(window, qtbot):

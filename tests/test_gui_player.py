@@ -9,12 +9,15 @@ import numpy as np
 import pytest
 from PyQt5.QtCore import QEvent, QObject, QPoint, Qt
 
+from utmr.compare import score_run
 from utmr.gui import dialogs
-from utmr.gui.app import phantom_preset
+from utmr.gui.app import PHANTOM_TRUTH_LABEL, phantom_preset
+from utmr.gui.live_score import STATUS_LAYER, percent_text
 from utmr.gui.latest import ChainReply
 from utmr.gui.main_window import MainWindow
 from utmr.gui.settings import Settings
 from utmr.phantom import generate_phantom
+from utmr.pipeline import detect_scan
 from utmr.pipeline.result import IMAGE_NAMES
 from utmr.points import check_matches_scan, load_points
 from utmr.resources import preset_path
@@ -55,6 +58,20 @@ def player(window, qtbot):
     return page
 
 
+@pytest.fixture
+def scored_player(window, qtbot):
+    """The player on the phantom with its own truth in the live score, the whole scan scored.
+    The wire keeps only the largest chain of markers 40 mm apart, so some frames' detections are
+    fewer than their grouped markers."""
+    page = window.page("player")
+    page.apply_preset(phantom_preset()[0].replace({"wire.max_gap_mm": 40.0}), None, "main chain")
+    with qtbot.waitSignal(page.live_score.scan_score_changed, check_params_cb=lambda r: r is not None,
+                          timeout=60_000):
+        window.session.set_scan(phantom().to_scan(), phantom().truth_points(), PHANTOM_TRUTH_LABEL)
+    settle(page, qtbot)
+    return page
+
+
 def settle(page, qtbot):
     """Wait until the live chain has answered every request and the answer is drawn."""
     qtbot.waitUntil(page.live.idle, timeout=WAIT_MS)
@@ -65,9 +82,19 @@ def view_point(view, x, y):
     return view.image_to_widget(x, y).toPoint()
 
 
-def test_phantom_opens_with_the_final_overlay(window, player, qtbot, screenshot_dir):
+def test_phantom_opens_with_the_final_overlay_and_its_own_truth(window, qtbot, screenshot_dir):
+    player = window.page("player")
+    with qtbot.waitSignal(player.live_score.scan_score_changed, check_params_cb=lambda r: r is not None,
+                          timeout=60_000):
+        window.open_phantom()  # as `utmr` starts: the phantom, its preset and its own truth
     settle(player, qtbot)
     result = player.reply.result
+    live = player.live_score
+    assert "phantom's own truth" in live.truthLabel.text() and "40/40 frames labelled" in live.truthLabel.text()
+    assert live.frame_score is not None and live.frame_score.frame == 0
+    assert live.frameRecall.text().endswith("%") and live.scanRecall.text().endswith("%")
+    assert live.progressBar.text() == "40/40 frames scored"
+    assert player.processedView.layer_items(STATUS_LAYER)
     assert player.stage() == "overlay"
     assert result.wire is not None, result.reasons
     view = player.processedView
@@ -233,6 +260,7 @@ def test_run_over_the_scan_saves_detections(player, window, qtbot, tmp_path, mon
     assert points.kind == "detections" and points.scan == phantom().name
     assert sum(len(f.points) for f in points.frames) > 0
     assert "Saved detections" in player.jobLabel.text()
+    assert player.jobProgress.isTextVisible() and player.jobProgress.value() == player.jobProgress.maximum()
 
 
 def test_cancelled_detection_writes_nothing(player, qtbot, tmp_path):
@@ -242,6 +270,7 @@ def test_cancelled_detection_writes_nothing(player, qtbot, tmp_path):
     qtbot.waitUntil(lambda: player.job is None, timeout=60_000)
     assert not path.exists()
     assert "Cancelled" in player.jobLabel.text()
+    assert not player.jobProgress.isTextVisible()  # idle: no "0%"
 
 
 def test_export_the_overlay_as_mp4(player, qtbot, tmp_path):
@@ -293,8 +322,9 @@ def test_status_bar_shows_the_value_under_the_cursor(player, window, qtbot):
     scan = window.session.scan
     assert value == pytest.approx(float(scan.frames[0, 80, 60]), rel=1e-4)
     assert gray == scan.display(0)[80, 60]
+    assert window.cursorStatus.isVisible()
     view.cursor_left.emit()
-    assert window.cursorStatus.text() == ""
+    assert window.cursorStatus.text() == "" and not window.cursorStatus.isVisible()  # room for messages
 
 
 def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_dir):
@@ -364,3 +394,40 @@ def test_fitted_views_settle_at_every_window_size(player, window, qtbot):
         assert all(v.is_fitted() for v in views)
         assert not any(v.horizontalScrollBar().isVisible() or v.verticalScrollBar().isVisible() for v in views)
     assert not counter.blown and restless == []
+
+
+def test_frame_score_is_the_whole_scan_score_of_that_frame(scored_player, window, qtbot):
+    expected = score_run(phantom().truth_points(), detect_scan(phantom().to_scan(), window.session.params))
+    rows = {row.frame: row for row in expected.frames}
+    differs = 0
+    for k in (0, 9, 12, 15):
+        scored_player.seek(k)
+        settle(scored_player, qtbot)
+        result = scored_player.reply.result
+        assert scored_player.reply.request.frame == k
+        differs += len(result.markers.xy) != len(result.detected_xy)
+        score, row = scored_player.live_score.frame_score, rows[k]
+        assert score.frame == k
+        assert (score.n_correct, score.n_missed, score.n_incorrect) == (row.n_correct, row.n_missed, row.n_incorrect)
+        assert score.mean_error_mm == pytest.approx(row.mean_error_mm, nan_ok=True)
+        assert scored_player.live_score.frameRecall.text() == percent_text(row.recall)
+        assert scored_player.live_score.framePrecision.text() == percent_text(row.precision)
+    assert differs  # frames where the wire dropped grouped markers: only the detections are scored
+
+
+def test_score_marks_are_redrawn_with_the_frame(scored_player, qtbot):
+    view = scored_player.processedView
+    status = scored_player.live_score.point_status
+    marks = len(view.layer_items(STATUS_LAYER))
+    assert status is not None and status.frame == 0 and marks > 0
+    scored_player.render_processed()  # a redraw without a new reply keeps them
+    assert len(view.layer_items(STATUS_LAYER)) == marks
+    scored_player.set_stage("candidates")
+    settle(scored_player, qtbot)
+    assert len(view.layer_items(STATUS_LAYER)) == marks
+    scored_player.seek(9)
+    settle(scored_player, qtbot)
+    assert scored_player.live_score.point_status.frame == 9
+    assert view.layer_items(STATUS_LAYER)
+    scored_player.processCheck.setChecked(False)  # no detections shown, no marks
+    assert view.layer_items(STATUS_LAYER) == []

@@ -1,8 +1,9 @@
 """Starting the workbench: the Qt application, the window, the first scan and preset.
 
-``utmr`` with no arguments opens the built-in phantom (:func:`phantom_scan`) with its shipped
-preset (:func:`phantom_preset`); ``utmr gui PATH`` opens the scan at ``PATH`` with the preset
-last used (or ``--preset FILE``).
+``utmr`` with no arguments opens the built-in phantom (:func:`phantom_scan_and_truth`) with its
+shipped preset (:func:`phantom_preset`) and its own truth in the player's live score;
+``utmr gui PATH`` opens the scan at ``PATH`` with the preset last used (or ``--preset FILE``)
+and the live score loads a ``truth.json`` found beside it.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 from PyQt5.QtWidgets import QApplication
 
 from utmr.pipeline.params import Params, load_preset
+from utmr.points import PointsFile
 from utmr.resources import preset_path
 from utmr.scan import Scan
 
@@ -20,11 +22,22 @@ PHANTOM_SCENARIO = "good_contrast"
 PHANTOM_PRESET = "phantom"
 
 
+PHANTOM_TRUTH_LABEL = "the phantom's own truth"
+"""How the live score names the phantom's truth, which comes with the phantom, not from a file."""
+
+
 def phantom_scan() -> Scan:
     """The built-in synthetic phantom scan (scenario ``good_contrast``)."""
+    return phantom_scan_and_truth()[0]
+
+
+def phantom_scan_and_truth() -> tuple[Scan, PointsFile]:
+    """The built-in phantom scan and its own truth (a points file of kind truth: every marker
+    it drew, on every frame), made in memory."""
     from utmr.phantom import generate_phantom
 
-    return generate_phantom(PHANTOM_SCENARIO).to_scan()
+    phantom = generate_phantom(PHANTOM_SCENARIO)
+    return phantom.to_scan(), phantom.truth_points()
 
 
 def phantom_preset() -> tuple[Params, Path | None, str]:

@@ -249,6 +249,7 @@ class LiveScorePanel(QWidget):
         self._params = None
         self._live: LiveScore | None = None
         self._truth_path: Path | None = None
+        self._truth_label: str | None = None
         self._seq = 0
         self._pending: _Request | None = None
         self._task: Task | None = None
@@ -259,6 +260,7 @@ class LiveScorePanel(QWidget):
         self.dropped = 0
         """Whole-scan results dropped because a newer request had been made."""
         self._build()
+        self._show_progress(None)
         self._show_truth_state()
 
     # -- layout --------------------------------------------------------------------------------
@@ -327,9 +329,7 @@ class LiveScorePanel(QWidget):
         layout.addWidget(self.scanDetail)
         self.progressBar = QProgressBar()
         self.progressBar.setObjectName("liveProgress")
-        self.progressBar.setTextVisible(True)
-        self.progressBar.setFormat("scan %v/%m")
-        self.progressBar.setMaximumHeight(14)
+        self.progressBar.setMaximumHeight(16)
         layout.addWidget(self.progressBar)
         layout.addWidget(legend)
         layout.addStretch(1)
@@ -352,12 +352,14 @@ class LiveScorePanel(QWidget):
         """The scorer (truth, cutoff, method), or None without a truth file."""
         return self._live
 
-    def set_scan(self, scan) -> None:
+    def set_scan(self, scan, truth: PointsFile | None = None, truth_label: str | None = None) -> None:
         """Follow ``scan`` (a :class:`~utmr.scan.Scan`) and clear the scores shown.
 
-        The truth is kept for the same scan (same name and path, e.g. after a window change)
-        if it still fits, else dropped with a message. Without a truth, a ``truth.json`` in the
-        scan's folder (as ``utmr demo`` writes) is loaded when it fits.
+        ``truth`` is a truth that comes with the scan itself (the built-in phantom's own, named
+        ``truth_label`` in the panel); it is scored against at once. Otherwise the truth is kept
+        for the same scan (same name and path, e.g. after a window change) if it still fits,
+        else dropped with a message; and without a truth, a ``truth.json`` in the scan's folder
+        (as ``utmr demo`` writes) is loaded when it fits.
         """
         same = self._scan is not None and scan is not None and same_scan(self._scan, scan)
         self._scan = scan
@@ -365,6 +367,9 @@ class LiveScorePanel(QWidget):
         self._cancel_runs()
         self._set_scan_result(None)
         self._set_frame_score(None, None)
+        if truth is not None and scan is not None:
+            self.set_truth(truth, label=truth_label)
+            return
         if self._live is not None and not same:
             self._drop_truth("")
         if self._live is not None and scan is not None:
@@ -379,14 +384,16 @@ class LiveScorePanel(QWidget):
         self._show_truth_state()
         self._request_scan_run()
 
-    def set_truth(self, points: PointsFile | None, path: str | Path | None = None) -> bool:
-        """Score against ``points`` (a truth points file read from ``path``, if any); None
-        clears. Refused, with the reason shown in the panel, if it is not a truth file or does
-        not match the scan (:func:`utmr.points.check_matches_scan`). True if taken."""
+    def set_truth(self, points: PointsFile | None, path: str | Path | None = None, *,
+                  label: str | None = None) -> bool:
+        """Score against ``points`` (a truth points file read from ``path``, if any, shown as
+        ``label`` when given, e.g. "the phantom's own truth"); None clears. Refused, with the
+        reason shown in the panel, if it is not a truth file or does not match the scan
+        (:func:`utmr.points.check_matches_scan`). True if taken."""
         if points is None:
             self.clear_truth()
             return True
-        name = str(path) if path is not None else (points.scan or "truth")
+        name = str(path) if path is not None else (label or points.scan or "truth")
         try:
             live = LiveScore(points, cutoff_mm=self.cutoffSpin.value(), name=name)
             if self._scan is not None:
@@ -396,6 +403,7 @@ class LiveScorePanel(QWidget):
             return False
         self._live = live
         self._truth_path = Path(path) if path is not None else None
+        self._truth_label = label
         self._show_truth_state()
         self.truth_changed.emit(points)
         self._rescore_frame()
@@ -525,15 +533,30 @@ class LiveScorePanel(QWidget):
         task.failed.connect(lambda message, r=request: self._run_failed(r, message))
         task.finished.connect(self._task_finished)
         self._task = task
-        self.progressBar.setRange(0, max(1, request.scan.n_frames))
-        self.progressBar.setValue(0)
+        self._show_progress(0, request.scan.n_frames)
         self.scanDetail.setText("whole scan: running with the current parameters …")
         task.start()
 
     def _progress(self, seq: int, done: int, total: int) -> None:
         if seq == self._seq:
-            self.progressBar.setRange(0, max(1, total))
-            self.progressBar.setValue(done)
+            self._show_progress(done, total)
+
+    def _show_progress(self, done: int | None, total: int = 0) -> None:
+        """The bar: ``done`` of ``total`` frames of the whole-scan run, or idle (empty, no
+        text) when ``done`` is None."""
+        bar = self.progressBar
+        if done is None:
+            bar.setRange(0, 1)
+            bar.setValue(0)
+            bar.setTextVisible(False)
+            bar.setToolTip("No whole-scan run: load a truth file to score every frame")
+            return
+        total = max(1, int(total))
+        bar.setRange(0, total)
+        bar.setValue(min(int(done), total))
+        bar.setTextVisible(True)
+        bar.setFormat(f"{min(int(done), total)}/{total} frames" + (" scored" if done >= total else ""))
+        bar.setToolTip("Whole-scan run with the current parameters")
 
     def _run_done(self, request: _Request, result) -> None:
         if request.seq != self._seq:
@@ -567,7 +590,7 @@ class LiveScorePanel(QWidget):
             for label in (self.scanRecall, self.scanPrecision, self.scanError):
                 label.setText("—")
             self.scanDetail.setText("")
-            self.progressBar.setValue(0)
+            self._show_progress(None)
         else:
             t, e = result.score.totals, result.score.error
             self.scanRecall.setText(percent_text(t.recall))
@@ -576,7 +599,7 @@ class LiveScorePanel(QWidget):
             skipped = f", {t.n_skipped} unlabelled skipped" if t.n_skipped else ""
             self.scanDetail.setText(f"whole scan ({t.n_frames} frames{skipped}): {t.n_correct} correct, "
                                     f"{t.n_missed} missed, {t.n_incorrect} incorrect; F1 {percent_text(t.f1)}")
-            self.progressBar.setValue(self.progressBar.maximum())
+            self._show_progress(result.detections.n_frames, result.detections.n_frames)
         self.scan_score_changed.emit(result)
 
     # -- messages ------------------------------------------------------------------------------
@@ -584,6 +607,7 @@ class LiveScorePanel(QWidget):
     def _drop_truth(self, message: str) -> None:
         self._live = None
         self._truth_path = None
+        self._truth_label = None
         self._cancel_runs()
         self._set_scan_result(None)
         self._set_frame_score(None, None)
@@ -601,8 +625,12 @@ class LiveScorePanel(QWidget):
         truth = self._live.truth
         labelled = sum(f.labelled for f in truth.frames)
         points = sum(len(f.points) for f in truth.frames if f.labelled)
-        name = self._truth_path.name if self._truth_path is not None else (truth.scan or "truth in memory")
+        if self._truth_label is not None:
+            name = self._truth_label
+        else:
+            name = self._truth_path.name if self._truth_path is not None else (truth.scan or "truth in memory")
         self.truthLabel.setText(f"truth: {name} ({labelled}/{truth.n_frames} frames labelled, {points} points)")
+        self.truthLabel.setToolTip(str(self._truth_path) if self._truth_path is not None else "")
 
     def _show_message(self, text: str, *, error: bool = False, target: QLabel | None = None) -> None:
         label = target or self.truthLabel

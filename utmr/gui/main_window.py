@@ -220,6 +220,7 @@ class MainWindow(QMainWindow):
         for label in (self.scanStatus, self.frameStatus, self.spacingStatus, self.cursorStatus, self.presetStatus):
             label.setTextInteractionFlags(Qt.TextSelectableByMouse)
             bar.addPermanentWidget(label)
+        self.cursorStatus.setVisible(False)
 
     def _scan_changed(self, scan: Scan) -> None:
         self.scanStatus.setText(f"scan: {scan.name}")
@@ -237,10 +238,14 @@ class MainWindow(QMainWindow):
         self.frameStatus.setText(f"frame {index + 1}/{scan.n_frames}{when}")
 
     def _cursor_changed(self, info: CursorInfo | None) -> None:
+        """The value under the cursor; the label is hidden off the image, leaving its room to
+        the status bar's messages."""
         if info is None:
             self.cursorStatus.setText("")
+            self.cursorStatus.setVisible(False)
             return
         self.cursorStatus.setText(f"x {info.x:.1f}  y {info.y:.1f}  value {info.value:.5g}  (gray {info.gray})")
+        self.cursorStatus.setVisible(True)
 
     def _preset_changed(self) -> None:
         self.presetStatus.setText(f"parameters: {self.session.preset_title()}")
@@ -315,22 +320,24 @@ class MainWindow(QMainWindow):
             str(source), lambda scan: self._scan_read(scan, source))
 
     def open_phantom(self, with_preset: bool = True) -> Task | None:
-        """Open the built-in phantom (made in a worker), with its preset unless ``with_preset``
-        is false."""
-        from utmr.gui.app import phantom_preset, phantom_scan
+        """Open the built-in phantom (made in a worker) with its own truth (the live score
+        scores against it at once), and with its preset unless ``with_preset`` is false."""
+        from utmr.gui.app import PHANTOM_TRUTH_LABEL, phantom_preset, phantom_scan_and_truth
 
         player = self.pages.get("player")
         if with_preset and player is not None and not player._settle_unsaved("using the phantom's preset"):
             return None
 
-        def done(scan: Scan) -> None:
-            self.session.set_scan(scan)
+        def done(made) -> None:
+            scan, truth = made
+            self.session.set_scan(scan, truth, PHANTOM_TRUTH_LABEL)
             if with_preset:
                 self._player_call("apply_preset", *phantom_preset())
             self.statusBar().showMessage(f"Opened the built-in phantom: {scan.n_frames} frames", 8000)
             self.show_page("player")
 
-        return self._read_in_worker(lambda progress, cancelled: phantom_scan(), "the built-in phantom", done)
+        return self._read_in_worker(lambda progress, cancelled: phantom_scan_and_truth(), "the built-in phantom",
+                                    done)
 
     def _read_in_worker(self, job, what: str, done) -> Task | None:
         if self._open_task is not None:

@@ -32,7 +32,7 @@ from utmr.errors import UtmrError
 from utmr.gui import dialogs
 from utmr.gui.image_view import ImageView
 from utmr.gui.latest import ChainReply, ChainRequest, ResultGate
-from utmr.gui.live_score import LiveScorePanel, draw_point_status
+from utmr.gui.live_score import LiveScorePanel, draw_point_status, result_points
 from utmr.gui.overlay import (
     colour_runs,
     export_frame,
@@ -147,7 +147,7 @@ class PlayerPage(QWidget):
         self.panel.params_edited.connect(self.session.set_params)
         self.live_score = LiveScorePanel(settings, self.sideArea)
         self.sideLayout.addWidget(self.live_score)
-        self.live_score.statuses_changed.connect(lambda status: draw_point_status(self.processedView, status))
+        self.live_score.statuses_changed.connect(lambda _status: self._draw_score_marks())
         self.live_score.params_changed(session.params)
         self.session.params_changed.connect(self._params_changed)
         self.session.preset_changed.connect(self._preset_changed)
@@ -171,6 +171,7 @@ class PlayerPage(QWidget):
         self.mainSplitter.setStretchFactor(0, 3)
         self.mainSplitter.setStretchFactor(1, 1)
         self.plotView.setVisible(False)
+        self.jobProgress.setTextVisible(False)  # no "0%" while no job has run
         lines = self.fontMetrics().lineSpacing()
         for label in (self.resultLabel, self.timingLabel):  # a fixed height: the views do not jump
             label.setFixedHeight(6 * lines + 4)
@@ -310,7 +311,7 @@ class PlayerPage(QWidget):
             self.seekSlider.setValue(0)
         for view in self.image_views():
             view.clear_overlays()
-        self.live_score.set_scan(scan)
+        self.live_score.set_scan(scan, self.session.truth, self.session.truth_label)
         self.show_frame(0)
         for view in self.image_views():
             view.fit_to_window()
@@ -357,7 +358,7 @@ class PlayerPage(QWidget):
         self.reply = reply
         self.render_processed()
         if reply.result is not None:
-            self.live_score.frame_result(reply.request.frame, reply.result.markers.xy)
+            self.live_score.frame_result(reply.request.frame, result_points(reply.result))
         if self.playback is not None:
             self.playback.presented(reply.request.frame, time.monotonic())
             self._schedule()
@@ -366,7 +367,8 @@ class PlayerPage(QWidget):
     # -- drawing the processed view ------------------------------------------------------------
 
     def render_processed(self) -> None:
-        """Draw the last accepted result in the processed view, with its readouts."""
+        """Draw the last accepted result in the processed view, with its readouts and the live
+        score's marks (correct, missed, incorrect) when they are for this frame."""
         reply = self.reply
         view = self.processedView
         view.clear_overlays()
@@ -392,8 +394,18 @@ class PlayerPage(QWidget):
         if name == "overlay":
             self._draw_final(result)
         self._draw_seed(result)
+        self._draw_score_marks()
         self._draw_plot(result, name)
         self._show_readouts(result, reply)
+
+    def _draw_score_marks(self) -> None:
+        """The live score's marks of the frame shown (none if the score is for another frame
+        or there is no truth)."""
+        status = self.live_score.point_status
+        reply = self.reply
+        shown = (status is not None and reply is not None and reply.result is not None
+                 and status.frame == reply.request.frame)
+        draw_point_status(self.processedView, status if shown else None)
 
     def _draw_final(self, result: FrameResult) -> None:
         view = self.processedView
@@ -788,13 +800,14 @@ class PlayerPage(QWidget):
         self.job = task
         self.jobLabel.setText(text)
         self.jobProgress.setValue(0)
+        self.jobProgress.setTextVisible(True)
         self.cancelJobButton.setEnabled(True)
         task.progress.connect(self._job_progress)
         task.succeeded.connect(lambda result: self.jobLabel.setText(done_text(result)))
         task.failed.connect(lambda message: (self.jobLabel.setText(message),
                                              dialogs.error(self, "The job failed", message)))
         task.cancelled.connect(lambda: (self.jobLabel.setText("Cancelled; nothing was written."),
-                                        self.jobProgress.setValue(0)))
+                                        self.jobProgress.setValue(0), self.jobProgress.setTextVisible(False)))
         task.finished.connect(self._job_finished)
         self._update_controls()
         task.start()

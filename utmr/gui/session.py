@@ -1,6 +1,7 @@
 """What the pages of the workbench share: the scan, the parameters and the status bar's facts.
 
-A :class:`Session` holds the open :class:`~utmr.scan.Scan` and the chain's
+A :class:`Session` holds the open :class:`~utmr.scan.Scan` (with the truth that came with it,
+if any: the built-in phantom's own) and the chain's
 :class:`~utmr.pipeline.params.Params` (with the preset file they came from and whether they were
 changed since it was loaded or saved) and announces changes with signals. Pages read from it and
 write to it; they do not talk to each other.
@@ -15,6 +16,7 @@ import numpy as np
 from PyQt5.QtCore import QObject, pyqtSignal
 
 from utmr.pipeline.params import Params
+from utmr.points import PointsFile
 from utmr.scan import Scan
 
 
@@ -56,6 +58,8 @@ class Session(QObject):
     def __init__(self, parent: QObject | None = None):
         super().__init__(parent)
         self.scan: Scan | None = None
+        self.truth: PointsFile | None = None
+        self.truth_label: str | None = None
         self.scan_key = 0
         self.frame = 0
         self.params: Params = Params.defaults()
@@ -65,9 +69,13 @@ class Session(QObject):
 
     # -- scan ----------------------------------------------------------------------------------
 
-    def set_scan(self, scan: Scan) -> None:
-        """Make ``scan`` the open scan (every page follows)."""
+    def set_scan(self, scan: Scan, truth: PointsFile | None = None, truth_label: str | None = None) -> None:
+        """Make ``scan`` the open scan (every page follows). ``truth`` is a truth points file
+        that comes with the scan itself (the built-in phantom knows where its markers are),
+        named ``truth_label`` for the user; None for a scan read from disk."""
         self.scan = scan
+        self.truth = truth
+        self.truth_label = truth_label if truth is not None else None
         self.scan_key += 1
         self.frame = 0
         self.scan_changed.emit(scan)
