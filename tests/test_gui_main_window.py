@@ -8,7 +8,7 @@ from PyQt5.QtWidgets import QLabel, QMessageBox
 
 from utmr.cli import build_parser, main
 from utmr.gui import dialogs
-from utmr.gui.app import create_window, phantom_preset
+from utmr.gui.app import PHANTOM_TRUTH_LABEL, create_window, phantom_preset
 from utmr.gui.main_window import PAGES, MainWindow, PageEntry, PlaceholderPage, build_page
 from utmr.gui.session import Session
 from utmr.gui.settings import MAX_RECENT, Settings
@@ -18,8 +18,13 @@ WAIT_MS = 30_000
 
 
 @functools.lru_cache(maxsize=1)
+def small():
+    return generate_phantom("good_contrast", n_frames=6)
+
+
+@functools.lru_cache(maxsize=1)
 def small_phantom():
-    return generate_phantom("good_contrast", n_frames=6).to_scan()
+    return small().to_scan()
 
 
 def close(window, monkeypatch):
@@ -164,7 +169,8 @@ def test_workbench_starts_on_the_phantom_with_its_preset(qtbot, settings, monkey
 
 
 def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot, screenshot_dir):
-    window.session.set_scan(small_phantom())
+    window.page("player").apply_preset(*phantom_preset())
+    window.session.set_scan(small_phantom(), small().truth_points(), PHANTOM_TRUTH_LABEL)
     labeller = window.page("labeller").labeler
     assert labeller.scan is small_phantom()
     window.show_page("labeller")
@@ -172,9 +178,39 @@ def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot, sc
     assert window.page("labeller").image_views()[0].image() is not None
     window.grab().save(str(screenshot_dir / "labeller_page.png"))
     window.show_page("compare")
+    compare = window.page("compare")
+    assert compare._scan is small_phantom()
+    assert compare.truth.kind == "truth" and compare.truth.n_frames == 6  # the phantom's own
+    assert compare.truthLabel.text().startswith("truth: the phantom's own truth")
+    assert compare.runChainButton.isEnabled()
     qtbot.wait(50)
-    assert window.page("compare")._scan is small_phantom()
+    assert_no_layout_gap(compare)
+    with qtbot.waitSignal(compare.runs_changed, timeout=WAIT_MS):
+        compare.runChainButton.click()
+    qtbot.waitUntil(lambda: not compare.busy(), timeout=WAIT_MS)
+    assert len(compare.runs) == 1
+    compare.frameView.fit_to_window()
+    qtbot.wait(50)
     window.grab().save(str(screenshot_dir / "main_window_compare.png"))
+    assert_no_layout_gap(compare)
+
+
+def assert_no_layout_gap(page):
+    """The splitter with the table, plots and frames takes the page's height below the two
+    button rows (they used to stretch into a large empty band)."""
+    buttons_bottom = page.runChainButton.mapTo(page, page.runChainButton.rect().bottomLeft()).y()
+    splitter_top = page.mainSplitter.mapTo(page, page.mainSplitter.rect().topLeft()).y()
+    assert splitter_top - buttons_bottom < 24
+    assert page.mainSplitter.height() > 0.8 * page.height()
+    assert page.truthButton.mapTo(page, page.truthButton.rect().topLeft()).y() < 24
+
+
+def test_phantom_truth_does_not_replace_a_truth_the_user_loaded(window, qtbot):
+    compare = window.page("compare")
+    mine = small().truth_points()
+    assert compare.set_truth(mine, "/data/mine.json")
+    window.session.set_scan(small_phantom(), small().truth_points(), PHANTOM_TRUTH_LABEL)
+    assert compare.truth is mine and "mine.json" in compare.truthLabel.text()
 
 
 def test_shortcut_help_lists_the_keys(window, qtbot):

@@ -100,7 +100,8 @@ class ComparePage(QWidget):
     """The comparison page (see the module docstring).
 
     Built as ``ComparePage(session, settings, parent)`` by the main window; both may be None
-    (tests). With a session the page follows its scan and runs the chain with its parameters;
+    (tests). With a session the page follows its scan (taking the truth that comes with it, the
+    built-in phantom's own, while no other truth was loaded) and runs the chain with its parameters;
     :meth:`set_scan` and :meth:`set_params_provider` do the same without one. ``detector(scan,
     params, *, progress, cancel) -> PointsFile`` runs the chain (default
     :func:`utmr.pipeline.detect_scan`).
@@ -124,6 +125,7 @@ class ComparePage(QWidget):
         self._params_provider: Callable[[], object] | None = None
         self._truth: PointsFile | None = None
         self._truth_path: Path | None = None
+        self._truth_from_scan = False
         self._runs: list[Run] = []
         self._selected = -1
         self._frame = 0
@@ -134,6 +136,10 @@ class ComparePage(QWidget):
         self.legendLabel.setText(legend_html())
         self._build_table()
         self._build_plots()
+        self.mainSplitter.setStretchFactor(0, 2)
+        self.mainSplitter.setStretchFactor(1, 1)
+        self.leftSplitter.setStretchFactor(0, 0)
+        self.leftSplitter.setStretchFactor(1, 1)
         self.mainSplitter.setSizes([950, 450])
         self.leftSplitter.setSizes([150, 600])
         self.progressBar.setVisible(False)
@@ -153,10 +159,10 @@ class ComparePage(QWidget):
         self.nextBadButton.clicked.connect(lambda: self.jump_bad(1))
 
         if session is not None:
-            session.scan_changed.connect(self.set_scan)
+            session.scan_changed.connect(self._session_scan_changed)
             self._params_provider = lambda: session.params
             if session.scan is not None:
-                self.set_scan(session.scan)
+                self._session_scan_changed(session.scan)
         self._update_controls()
 
     # -- building ------------------------------------------------------------------------------
@@ -215,6 +221,15 @@ class ComparePage(QWidget):
         self._show_frame()
         self._update_controls()
 
+    def _session_scan_changed(self, scan) -> None:
+        """Follow the session's scan; the truth that comes with it (the built-in phantom's own)
+        replaces no truth or the previous scan's own, never one the user loaded."""
+        self.set_scan(scan)
+        truth = self.session.truth
+        if truth is not None and (self._truth is None or self._truth_from_scan):
+            if self.set_truth(truth, label=self.session.truth_label):
+                self._truth_from_scan = True
+
     def set_params_provider(self, provider: Callable[[], object] | None) -> None:
         """``provider()`` gives the :class:`~utmr.pipeline.Params` for "Run chain now"."""
         self._params_provider = provider
@@ -249,17 +264,19 @@ class ComparePage(QWidget):
         """Match with ``method`` (``"optimal"`` or ``"greedy"``; every run is rescored)."""
         self.methodCombo.setCurrentIndex(METHODS.index(method))
 
-    def set_truth(self, points: PointsFile, path: str | Path | None = None) -> bool:
-        """Compare against ``points`` (kind truth; read from ``path``, if any). Runs that do not
-        fit it are removed with a message. True if taken; a refusal is shown in a message box."""
-        name = str(path) if path is not None else (points.scan or "truth")
+    def set_truth(self, points: PointsFile, path: str | Path | None = None, *, label: str | None = None) -> bool:
+        """Compare against ``points`` (kind truth; read from ``path``, if any; shown as
+        ``label`` when given). Runs that do not fit it are removed with a message. True if
+        taken; a refusal is shown in a message box."""
+        name = str(path) if path is not None else (label or points.scan or "truth")
         if points.kind != "truth":
             dialogs.error(self, "Not a truth file",
                           f"{name}: kind is {points.kind!r}; the truth must be a points file of kind 'truth'")
             return False
         self._truth, self._truth_path = points, (Path(path) if path is not None else None)
+        self._truth_from_scan = False
         labelled = sum(f.labelled for f in points.frames)
-        shown = self._truth_path.name if self._truth_path is not None else name
+        shown = label if label is not None else (self._truth_path.name if self._truth_path is not None else name)
         self.truthLabel.setText(f"truth: {shown} ({labelled}/{points.n_frames} frames labelled)")
         self.truthLabel.setToolTip(name)
         self._update_frame_range()
