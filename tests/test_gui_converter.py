@@ -1,6 +1,7 @@
 """The converter page, offscreen: the shared real series read, shown and converted through it."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from PyQt5.QtCore import Qt
 
 from utmr.convert import convert_scan
 from utmr.gui import dialogs
-from utmr.gui.converter_page import ConverterPage, default_output_folder
+from utmr.gui.converter_page import ConverterPage, default_output_folder, output_problem
 from utmr.gui.session import Session
 from utmr.gui.settings import Settings
 from utmr.header import header_rows
@@ -18,7 +19,16 @@ WAIT_MS = 60_000
 
 
 @pytest.fixture
-def page(qtbot, tmp_path, monkeypatch):
+def home(tmp_path, monkeypatch):
+    """A home folder of the test's own (the default output goes under ~/utmr-converted)."""
+    folder = tmp_path / "home"
+    folder.mkdir()
+    monkeypatch.setenv("HOME", str(folder))
+    return folder
+
+
+@pytest.fixture
+def page(qtbot, tmp_path, monkeypatch, home):
     def unexpected(*args, **kwargs):
         raise AssertionError(f"unexpected dialog: {args[1:3]}")
 
@@ -50,7 +60,9 @@ def test_convert_the_shared_series_through_the_page(page, qtbot, kcl_series, tmp
     assert table_rows(page) == header_rows(page.scan)
     assert ("Manufacturer", "Philips Medical Systems") in table_rows(page)
     assert "fps" in page.fpsSpin.specialValueText() and "1.8" in page.fpsSpin.specialValueText()
-    assert page.outputEdit.text() == str(default_output_folder(kcl_series))
+    # not beside the source (the shared data is read-only) but in the user's home
+    assert page.outputEdit.text() == str(Path.home() / "utmr-converted" / "kcl_tse_wire")
+    assert page.outputEdit.text() == str(default_output_folder(page.scan))
     page.grab().save(str(screenshot_dir / "converter_page.png"))
 
     out = tmp_path / "converted"
@@ -124,3 +136,54 @@ def test_play_this_scan_hands_it_to_the_session(page, qtbot, tmp_path):
     with qtbot.waitSignal(page.session.page_requested) as blocker:
         qtbot.mouseClick(page.playButton, Qt.LeftButton)
     assert blocker.args == ["player"] and page.session.scan is page.scan
+
+
+def _png_scan(folder, n_frames=2):
+    convert_scan(Scan.from_arrays(np.ones((n_frames, 4, 4), np.float32)), folder, video=False)
+    return folder
+
+
+def test_default_output_is_the_remembered_folder_else_home(page, qtbot, tmp_path, home):
+    page.set_source(_png_scan(tmp_path / "first scan"))
+    wait_idle(page, qtbot)
+    assert page.outputEdit.text() == str(home / "utmr-converted" / "first_scan")
+    exports = tmp_path / "exports"
+    exports.mkdir()
+    page.outputEdit.setText(str(exports / "mine"))
+    page.convert()
+    wait_idle(page, qtbot)
+    assert (exports / "mine" / "manifest.json").is_file()
+    page.set_source(_png_scan(tmp_path / "second"))
+    wait_idle(page, qtbot)
+    assert page.outputEdit.text() == str(exports / "second")  # where the last conversion went
+    page.outputEdit.setText(str(tmp_path / "typed"))
+    page.set_source(_png_scan(tmp_path / "third"))
+    wait_idle(page, qtbot)
+    assert page.outputEdit.text() == str(tmp_path / "typed")  # a folder the user typed is kept
+
+
+def test_read_only_output_folder_is_refused_before_converting(page, qtbot, tmp_path):
+    page.set_source(_png_scan(tmp_path / "scan"))
+    wait_idle(page, qtbot)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        out = locked / "sub" / "out"
+        page.outputEdit.setText(str(out))
+        page.convert()  # no dialog (the fixture refuses them), no worker, no traceback
+        assert not page.busy()
+        text = page.statusLabel.text()
+        assert "read-only" in text and str(locked) in text and "Traceback" not in text
+        assert "not converted" in page.logView.toPlainText()
+        assert not (locked / "sub").exists()
+    finally:
+        locked.chmod(0o755)
+
+
+def test_output_problem_names_the_read_only_shared_data(kcl_series, tmp_path):
+    problem = output_problem(kcl_series.parent / "kcl_tse_wire_converted")
+    assert problem is not None and str(kcl_series.parent) in problem and "read-only" in problem
+    assert output_problem(tmp_path / "new" / "deeper") is None
+    (tmp_path / "file").write_text("x")
+    assert "not a folder" in output_problem(tmp_path / "file")

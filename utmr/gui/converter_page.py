@@ -4,10 +4,15 @@ The page only wires widgets to :func:`utmr.scan.read_scan`, :func:`utmr.header.h
 :func:`utmr.convert.convert_scan`; reading and converting run in :class:`~utmr.gui.workers.Task`
 threads with a progress bar and a cancel button. A non-empty output folder is replaced only after
 the user says so; the conversion itself is atomic (nothing half-written on cancel or failure).
+The output defaults to a folder named after the scan in the folder the last conversion went to,
+else in ``~/utmr-converted`` (never beside the source: shared data is often read-only), and an
+output whose folder cannot be written is refused with a message before anything starts.
 """
 
 from __future__ import annotations
 
+import os
+import re
 from pathlib import Path
 
 from PyQt5 import uic
@@ -23,9 +28,54 @@ from utmr.resources import ui_path
 from utmr.scan import Scan, read_scan
 
 
-def default_output_folder(source: Path) -> Path:
-    """``<source>_converted`` beside the source folder or file."""
-    return source.with_name(f"{source.stem if source.is_file() else source.name}_converted")
+OUTPUT_ROOT = "utmr-converted"
+"""Folder in the user's home that holds conversions until another place is chosen."""
+
+
+def output_name(scan: Scan) -> str:
+    """A folder name for the conversion of ``scan``: the source folder's name (a file's stem),
+    else the scan's name, with characters other than letters, digits, ``.``, ``_`` and ``-``
+    replaced by ``_``."""
+    path = scan.path
+    name = (path.stem if path.is_file() else path.name) if path is not None else scan.name
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "scan"
+
+
+def default_output_folder(scan: Scan, remembered_parent: str | Path | None = None) -> Path:
+    """Where ``scan`` is converted unless the user says otherwise: :func:`output_name` in the
+    folder the last conversion went to (``remembered_parent``), else in ``~/utmr-converted``.
+    Never beside the source, which is often a read-only archive."""
+    parent = Path(remembered_parent) if remembered_parent is not None else Path.home() / OUTPUT_ROOT
+    return parent / output_name(scan)
+
+
+def is_writable_folder(folder: Path) -> bool:
+    """True if new files can be made in ``folder``: it is searchable and writable for this user,
+    on a file system mounted read-write, and not marked read-only (no write bit at all, as a
+    shared archive is; honoured even for the superuser, who could write anyway)."""
+    try:
+        mode = folder.stat().st_mode
+        read_only_mount = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+    return os.access(folder, os.W_OK | os.X_OK) and not read_only_mount and bool(mode & 0o222)
+
+
+def output_problem(out: Path) -> str | None:
+    """Why the conversion cannot be written to ``out``, or None if it can. The folder is built
+    beside ``out`` and renamed into place, so the nearest existing folder above ``out`` must be
+    writable."""
+    if out.exists() and not out.is_dir():
+        return f"{out} exists and is not a folder; choose another output."
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a folder, so {out} cannot be made; choose another output."
+    if not is_writable_folder(parent):
+        return (f"Cannot write to {out}: the folder {parent} is read-only for you. "
+                "Choose an output folder you can write to (Choose…).")
+    return None
 
 
 class ConverterPage(QWidget):
@@ -39,6 +89,9 @@ class ConverterPage(QWidget):
         self.scan: Scan | None = None
         self.task: Task | None = None
         self._convert_after_read = False
+        self._default_output = ""
+        """The output folder this page filled in, or the one just converted to: replaced by the
+        next scan's default (a folder the user typed for the next conversion is kept)."""
         self.browseFolderButton.clicked.connect(self.choose_source_folder)
         self.browseFileButton.clicked.connect(self.choose_source_file)
         self.browseOutputButton.clicked.connect(self.choose_output)
@@ -66,7 +119,12 @@ class ConverterPage(QWidget):
         path = dialogs.open_folder(self, "Output folder", self.settings.folder("convert_output"))
         if path:
             self.outputEdit.setText(path)
-            self.settings.set_folder("convert_output", path)
+            self._remember_output(Path(path))
+
+    def _remember_output(self, out: Path) -> None:
+        """Remember the folder that holds ``out``: the next scan's default output goes there."""
+        if out.parent.is_dir():
+            self.settings.set_folder("convert_output", out.parent)
 
     def set_source(self, path: str | Path) -> None:
         """Show ``path`` as the source and read its header."""
@@ -102,9 +160,14 @@ class ConverterPage(QWidget):
         self.bitsCombo.model().item(1).setEnabled(scan.raw is not None)
         if scan.raw is None and self.bitsCombo.currentIndex() == 1:
             self.bitsCombo.setCurrentIndex(0)
-        if not self.outputEdit.text().strip() and scan.path is not None:
-            self.outputEdit.setText(str(default_output_folder(scan.path)))
-        self.statusLabel.setText(f"Read {scan.n_frames} frames of {scan.image_size[0]} x {scan.image_size[1]} "
+        shown = self.outputEdit.text().strip()
+        if not shown or shown == self._default_output:
+            remembered = self.settings.remembered_folder("convert_output")
+            if remembered is not None and not is_writable_folder(remembered):
+                remembered = None
+            self._default_output = str(default_output_folder(scan, remembered))
+            self.outputEdit.setText(self._default_output)
+        self._status(f"Read {scan.n_frames} frames of {scan.image_size[0]} x {scan.image_size[1]} "
                                  f"from {scan.path or scan.name}.")
         self.playButton.setEnabled(True)
         self.log(f"read {scan.n_frames} frames from {scan.path or scan.name}; "
@@ -122,7 +185,7 @@ class ConverterPage(QWidget):
             return
         source_text = self.sourceEdit.text().strip()
         if not source_text:
-            self.statusLabel.setText("Choose a DICOM folder or file first.")
+            self._status("Choose a DICOM folder or file first.")
             return
         if self.scan is None or self.scan.path is None or Path(source_text).expanduser().resolve() != Path(self.scan.path).resolve():
             self._convert_after_read = True
@@ -130,17 +193,19 @@ class ConverterPage(QWidget):
             return
         out_text = self.outputEdit.text().strip()
         if not out_text:
-            self.statusLabel.setText("Choose an output folder first.")
+            self._status("Choose an output folder first.")
             return
         out = Path(out_text).expanduser()
-        if out.exists() and not out.is_dir():
-            self.statusLabel.setText(f"{out} exists and is not a folder; choose another output.")
+        problem = output_problem(out)
+        if problem is not None:
+            self._status(problem, error=True)
+            self.log(f"not converted: {problem}")
             return
         force = False
         if out.is_dir() and any(out.iterdir()):
             if not dialogs.confirm(self, "Replace the output folder?",
                                    f"{out} is not empty. Replace everything in it with the converted scan?"):
-                self.statusLabel.setText("Not converted: the output folder was kept as it was.")
+                self._status("Not converted: the output folder was kept as it was.")
                 return
             force = True
         scan = self.scan
@@ -158,16 +223,17 @@ class ConverterPage(QWidget):
     def _convert_done(self, report) -> None:
         text = (f"Wrote {report.n_frames} PNG frames" + (f", {report.video}" if report.video else "")
                 + f" and manifest.json to {report.out_dir}.")
-        self.statusLabel.setText(text)
+        self._status(text)
         self.log(text)
         for name, why in report.lost:
             self.log(f"LOST {name}: {why}")
-        self.settings.set_folder("convert_output", report.out_dir)
+        self._remember_output(Path(report.out_dir))
+        self._default_output = self.outputEdit.text().strip()  # used: the next scan gets a new default
 
     def cancel(self) -> None:
         if self.task is not None:
             self.task.cancel()
-            self.statusLabel.setText("Cancelling ...")
+            self._status("Cancelling ...")
 
     def play_scan(self) -> None:
         """Open the scan read here on the player page."""
@@ -183,7 +249,7 @@ class ConverterPage(QWidget):
 
     def _start(self, task: Task, text: str) -> None:
         self.task = task
-        self.statusLabel.setText(text)
+        self._status(text)
         self.progressBar.setValue(0)
         self.convertButton.setEnabled(False)
         self.cancelButton.setEnabled(True)
@@ -199,12 +265,12 @@ class ConverterPage(QWidget):
 
     def _failed(self, message: str) -> None:
         self._convert_after_read = False
-        self.statusLabel.setText(message)
+        self._status(message, error=True)
         self.log(f"ERROR {message}")
 
     def _cancelled(self) -> None:
         self._convert_after_read = False
-        self.statusLabel.setText("Cancelled; nothing was written.")
+        self._status("Cancelled; nothing was written.")
         self.log("cancelled; nothing was written")
         self.progressBar.setValue(0)
 
@@ -219,6 +285,11 @@ class ConverterPage(QWidget):
             self._convert_after_read = False
             if self.scan is not None:
                 self.convert()
+
+    def _status(self, text: str, *, error: bool = False) -> None:
+        """The line under the Convert button; ``error`` shows it in red."""
+        self.statusLabel.setText(text)
+        self.statusLabel.setStyleSheet("color: #c0392b;" if error else "")
 
     def log(self, text: str) -> None:
         self.logView.appendPlainText(text)

@@ -33,9 +33,14 @@ class Settings:
 
     def folder(self, kind: str) -> str:
         """The last folder used for ``kind`` (:data:`FOLDER_KINDS`), or the home folder."""
+        remembered = self.remembered_folder(kind)
+        return str(remembered) if remembered is not None else str(Path.home())
+
+    def remembered_folder(self, kind: str) -> Path | None:
+        """The last folder used for ``kind`` if one was remembered and still exists, else None."""
         _check_kind(kind)
         value = self._q.value(f"folders/{kind}", "", type=str)
-        return value if value and Path(value).is_dir() else str(Path.home())
+        return Path(value) if value and Path(value).is_dir() else None
 
     def set_folder(self, kind: str, path: str | Path) -> None:
         """Remember ``path`` (a folder, or the folder of a file) for ``kind``."""
