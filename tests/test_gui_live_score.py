@@ -334,16 +334,20 @@ def test_progress_bar_counts_the_scans_frames_and_is_blank_when_idle(qtbot):
     truth = _truth(n_frames=3)
     panel = LiveScorePanel(detector=FakeDetector(truth, {"good": [TRUTH_XY] * 3}))
     qtbot.addWidget(panel)
+    panel.show()
     bar = panel.progressBar
     assert not bar.isTextVisible() and bar.value() == 0  # nothing runs: no "0/100"
     panel.set_scan(_scan(n_frames=3))
     panel.params_changed("good")
-    assert not bar.isTextVisible()  # no truth, no run
+    assert not bar.isVisible()  # no truth: nothing will ever run
     with qtbot.waitSignal(panel.scan_score_changed, check_params_cb=lambda r: r is not None, timeout=10_000):
         panel.set_truth(truth)
-    assert bar.isTextVisible() and bar.text() == "3/3 frames scored" and bar.maximum() == 3
+    assert bar.isVisible() and bar.isTextVisible()
+    assert bar.text() == "3/3 frames scored" and bar.maximum() == 3
+    panel.set_cutoff(2.0)  # rescored at once: still the whole scan
+    assert bar.text() == "3/3 frames scored"
     panel.clear_truth()
-    assert not bar.isTextVisible() and bar.value() == 0
+    assert not bar.isVisible() and not bar.isTextVisible() and bar.value() == 0
 
 
 def test_truth_that_comes_with_the_scan_is_scored_at_once(qtbot):

@@ -100,7 +100,7 @@ class ConverterPage(QWidget):
         self.cancelButton.clicked.connect(self.cancel)
         self.playButton.clicked.connect(self.play_scan)
         self.headerTable.horizontalHeader().setStretchLastSection(True)
-        self.headerTable.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 6)
+        self.headerTable.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 4)
 
     # -- choosing ------------------------------------------------------------------------------
 
@@ -167,6 +167,7 @@ class ConverterPage(QWidget):
                 remembered = None
             self._default_output = str(default_output_folder(scan, remembered))
             self.outputEdit.setText(self._default_output)
+            self.outputEdit.setCursorPosition(0)
         self._status(f"Read {scan.n_frames} frames of {scan.image_size[0]} x {scan.image_size[1]} "
                                  f"from {scan.path or scan.name}.")
         self.playButton.setEnabled(True)

@@ -618,6 +618,7 @@ class LiveScorePanel(QWidget):
 
     def _show_truth_state(self) -> None:
         self.clearButton.setEnabled(self._live is not None)
+        self.progressBar.setVisible(self._live is not None)  # without a truth nothing is ever run
         self.truthLabel.setStyleSheet("")
         if self._live is None:
             self.truthLabel.setText("No truth file: load one to score the detections while tuning.")

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 from PyQt5 import uic
 from PyQt5.QtCore import QPointF, Qt, QTimer, pyqtSignal
-from PyQt5.QtGui import QBrush, QColor, QFont, QKeySequence, QTransform
-from PyQt5.QtWidgets import QGraphicsItem, QGraphicsSimpleTextItem, QShortcut, QWidget
+from PyQt5.QtGui import QBrush, QColor, QFont, QKeySequence, QPen, QTransform
+from PyQt5.QtWidgets import QGraphicsItem, QGraphicsRectItem, QGraphicsSimpleTextItem, QShortcut, QWidget
 
 from utmr.atomic import atomic_write_bytes
 from utmr.convert import write_video
@@ -432,17 +432,23 @@ class PlayerPage(QWidget):
             self._add_text(f"{m.min_distance_mm:.2f} mm", m.min_xy, MIN_RGB, "min")
 
     def _add_text(self, text: str, xy, color, layer: str) -> None:
-        item = QGraphicsSimpleTextItem(text)
+        """A readout beside image point ``xy``, in ``color`` on a dark plate so that it stays
+        readable on bright tissue and above the other marks."""
+        label = QGraphicsSimpleTextItem(text)
         font = QFont()
         font.setPointSize(10)
         font.setBold(True)
-        item.setFont(font)
-        item.setBrush(QBrush(QColor(*color)))
-        item.setFlag(QGraphicsItem.ItemIgnoresTransformations, True)
-        item.setPos(QPointF(float(xy[0]), float(xy[1])))
-        item.setTransform(QTransform.fromTranslate(9.0, -20.0))
-        item.setZValue(50)
-        self.processedView.add_item(item, layer)
+        label.setFont(font)
+        label.setBrush(QBrush(QColor(*color)))
+        plate = QGraphicsRectItem(label.boundingRect().adjusted(-3.0, -1.0, 3.0, 1.0))
+        plate.setBrush(QBrush(QColor(0, 0, 0, 170)))
+        plate.setPen(QPen(Qt.NoPen))
+        label.setParentItem(plate)
+        plate.setFlag(QGraphicsItem.ItemIgnoresTransformations, True)
+        plate.setPos(QPointF(float(xy[0]), float(xy[1])))
+        plate.setTransform(QTransform.fromTranslate(9.0, -20.0))
+        plate.setZValue(50)
+        self.processedView.add_item(plate, layer)
 
     def _draw_seed(self, result: FrameResult) -> None:
         if result.seed_xy is None:

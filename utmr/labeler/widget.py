@@ -22,7 +22,7 @@ import numpy as np
 from PyQt5 import uic
 from PyQt5.QtCore import Qt, QTimer, pyqtSignal
 from PyQt5.QtGui import QBrush, QColor, QKeySequence
-from PyQt5.QtWidgets import QHeaderView, QListWidgetItem, QShortcut, QTableWidgetItem, QWidget
+from PyQt5.QtWidgets import QHeaderView, QListWidgetItem, QShortcut, QStyle, QTableWidgetItem, QWidget
 
 from utmr.errors import UtmrError
 from utmr.gui import dialogs
@@ -223,7 +223,19 @@ class LabelerWidget(QWidget):
         if not self._sized:  # the image gets the width; the lists keep their comfortable size
             self._sized = True
             total = max(self.splitter.width(), 900)
-            self.splitter.setSizes([270, total - 270 - 300, 300])
+            left = self._frame_list_width()
+            self.splitter.setSizes([left, total - left - 300, 300])
+
+    def _frame_list_width(self) -> int:
+        """Width (px) at which the frame list shows its longest line in full ("2 pts, 2
+        unconfirmed" after the longest source name), between 270 and 380 px."""
+        sources = self.scan.sources if self.scan is not None else []
+        longest = max(sources, key=len, default="IM_0000")
+        n = self.model.n_frames if self.model is not None else 1000
+        sample = f"{STATE_STYLE[STATE_UNCONFIRMED][2]} {n - 1:3d}  {longest}  9 pts, 9 unconfirmed"
+        extent = self.frameList.style().pixelMetric(QStyle.PM_ScrollBarExtent, None, self.frameList)
+        width = self.frameList.fontMetrics().horizontalAdvance(sample) + extent + 2 * self.frameList.frameWidth() + 8
+        return int(min(380, max(270, width)))
 
     def keyPressEvent(self, event) -> None:
         """Enter confirms the frame, but only from the image or the frame list: in the frame
@@ -440,6 +452,7 @@ class LabelerWidget(QWidget):
         }[state]
         source = self.scan.sources[i] if self.scan and i < len(self.scan.sources) else ""
         item.setText(f"{mark} {i:3d}  {source}  {detail}")
+        item.setToolTip(f"frame {i} ({source}): {detail}")
         item.setForeground(QBrush(QColor(color)) if state != STATE_UNLABELLED else QBrush(QColor(120, 120, 120)))
         item.setData(Qt.UserRole, state)
 
