@@ -63,6 +63,9 @@ def test_convert_the_shared_series_through_the_page(page, qtbot, kcl_series, tmp
     # not beside the source (the shared data is read-only) but in the user's home
     assert page.outputEdit.text() == str(Path.home() / "utmr-converted" / "kcl_tse_wire")
     assert page.outputEdit.text() == str(default_output_folder(page.scan))
+    table = page.headerTable
+    last = table.visualRect(table.model().index(table.rowCount() - 1, 1))
+    assert last.bottom() <= table.viewport().height()  # every header row shown, none cut off
     page.grab().save(str(screenshot_dir / "converter_page.png"))
 
     out = tmp_path / "converted"

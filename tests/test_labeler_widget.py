@@ -325,6 +325,9 @@ def test_standalone_window_and_screenshot_on_the_real_series(qtbot, kcl_series, 
     assert window.grab().save(str(screenshot_dir / "labeller_unconfirmed.png"))
     states = [labeler.frameList.item(i).data(Qt.UserRole) for i in range(3)]
     assert states == ["labelled", "empty", "unconfirmed"]
+    frames = labeler.frameList
+    longest = max(frames.fontMetrics().horizontalAdvance(frames.item(i).text()) for i in range(3))
+    assert longest <= frames.viewport().width()  # "3 pts, 2 unconfirmed" is not elided
     window.tabs.setCurrentWidget(window.visualiser)
     assert window.visualiser.truth is model.points
     assert len(window.visualiser.view.layer_items("truth")) == 3

@@ -159,6 +159,15 @@ def test_screenshot_on_the_phantom(qtbot, screenshot_dir):
     QApplication.processEvents()
     path = screenshot_dir / "visualiser.png"
     assert widget.grab().save(str(path))
+    legend = widget.legendLabel
+    for width in (1100, 800):  # the whole legend is shown, also in a narrower window
+        widget.resize(width, 950)
+        QApplication.processEvents()
+        assert widget.width() == width and legend.geometry().right() <= legend.parentWidget().width()
+        if legend.wordWrap():
+            assert legend.heightForWidth(legend.width()) <= legend.height()
+        else:
+            assert legend.sizeHint().width() <= legend.width()
     marks = widget.marks[8]
     assert len(widget.view.layer_items("truth")) == len(marks.truth_xy)
     assert len(widget.view.layer_items("detections")) == len(marks.detection_xy)
