@@ -68,16 +68,22 @@ def test_folder_with_extensions_reads_the_same(kcl_series, tmp_path):
 # ----------------------------------------------------------------------------------- frame order
 
 
-def _write_frame(path, *, instance, time, series_uid, rows=8, cols=8, value=0, description="built"):
+def _mr_dataset(sop_class_uid: str) -> Dataset:
+    """An empty MR dataset of the given SOP class with fresh UIDs and file meta."""
     meta = FileMetaDataset()
-    meta.MediaStorageSOPClassUID = "1.2.840.10008.5.1.4.1.1.4"
+    meta.MediaStorageSOPClassUID = sop_class_uid
     meta.MediaStorageSOPInstanceUID = generate_uid()
     meta.TransferSyntaxUID = ExplicitVRLittleEndian
     ds = Dataset()
     ds.file_meta = meta
-    ds.SOPClassUID = meta.MediaStorageSOPClassUID
+    ds.SOPClassUID = sop_class_uid
     ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
     ds.Modality = "MR"
+    return ds
+
+
+def _write_frame(path, *, instance, time, series_uid, rows=8, cols=8, value=0, description="built"):
+    ds = _mr_dataset("1.2.840.10008.5.1.4.1.1.4")  # MR Image Storage
     ds.SeriesInstanceUID = series_uid
     ds.SeriesDescription = description
     if instance is not None:
@@ -138,15 +144,7 @@ def test_folder_with_two_series_is_listed_and_refused_unless_one_is_chosen(tmp_p
 
 
 def _enhanced_mr(path, frames: np.ndarray, slope=2.0, intercept=-10.0):
-    meta = FileMetaDataset()
-    meta.MediaStorageSOPClassUID = "1.2.840.10008.5.1.4.1.1.4.1"  # Enhanced MR Image Storage
-    meta.MediaStorageSOPInstanceUID = generate_uid()
-    meta.TransferSyntaxUID = ExplicitVRLittleEndian
-    ds = Dataset()
-    ds.file_meta = meta
-    ds.SOPClassUID = meta.MediaStorageSOPClassUID
-    ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
-    ds.Modality = "MR"
+    ds = _mr_dataset("1.2.840.10008.5.1.4.1.1.4.1")  # Enhanced MR Image Storage
     ds.SeriesInstanceUID = generate_uid()
     ds.NumberOfFrames = frames.shape[0]
     ds.Rows, ds.Columns = frames.shape[1:]
