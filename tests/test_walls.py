@@ -1,6 +1,8 @@
 """Known-answer tests for stage 10 (utmr.pipeline.walls): sparse rays against the exact EDT and
 against sampling every ray at every radius."""
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -108,6 +110,9 @@ def test_min_index_points_at_the_nearest_sample():
     pts = np.column_stack([np.linspace(20, 80, 7), np.linspace(30, 45, 7)])
     got = sparse_ray_distance(mask, pts)
     assert got.min_index() == 6
+    unreached = replace(got, distance_mm=np.array([np.inf, 3.0, np.nan, 2.0, np.inf, 5.0, np.inf]))
+    assert unreached.min_index() == 3  # points with no wall in reach do not count
+    assert replace(got, distance_mm=np.full(7, np.inf)).min_index() is None
 
 
 def test_many_points_go_through_in_blocks():

@@ -412,9 +412,7 @@ class Chain:
         else:
             found = walls.sparse_ray_distance(mask, fitted.spline_xy, spacing_mm=spacing, n_angles=s["n_angles"],
                                               max_radius_px=s["max_radius_px"], step_px=s["step_px"])
-        d = found.distance_mm
-        finite = np.isfinite(d)
-        index = int(np.flatnonzero(finite)[np.argmin(d[finite])]) if finite.any() else None
+        index = found.min_index()
         return _Out(_WallsOut(found, index), None if index is not None else "no wall within reach of the wire")
 
     @staticmethod

@@ -42,8 +42,10 @@ class WallDistance:
     ray_index: np.ndarray
 
     def min_index(self) -> int | None:
-        """Index of the point nearest to the wall (in mm), None if there are no points."""
-        return int(np.argmin(self.distance_mm)) if len(self.distance_mm) else None
+        """Index of the point nearest to the wall (in mm); None if no point has a finite distance."""
+        d = np.asarray(self.distance_mm)
+        finite = np.isfinite(d)
+        return int(np.flatnonzero(finite)[np.argmin(d[finite])]) if finite.any() else None
 
 
 def _check(mask, points_xy, spacing_mm):
