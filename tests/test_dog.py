@@ -141,3 +141,101 @@ def test_chain_stage_off_by_default_on_from_a_preset_and_old_presets_load():
         assert _nearest(result.markers.xy, c) < 0.15
     off = Chain(defaults.replace({"mask.enabled": False, "blobs.enabled": False, "templates.enabled": False})).run(img)
     assert off.reasons["dog"] == "switched off" and len(off.blob_candidates) == 0
+
+
+def test_smaller_curvature_of_a_rotated_paraboloid():
+    from utmr.pipeline.dog import smaller_curvature
+
+    yy, xx = np.mgrid[0:41, 0:41].astype(float) - 20.0
+    angle = np.deg2rad(30.0)
+    u = np.cos(angle) * xx + np.sin(angle) * yy
+    v = -np.sin(angle) * xx + np.cos(angle) * yy
+    img = (0.05 * u * u + 0.2 * v * v).astype(np.float32)  # curvatures 0.1 and 0.4 per px²
+    c = smaller_curvature(img, 1.0)[10:31, 10:31]
+    # 3 x 3 Sobel second derivatives are 4 times the finite difference: 0.4 for the smaller one
+    assert np.allclose(c, 0.4, atol=1e-3)
+    assert np.allclose(smaller_curvature(-img, 1.0)[10:31, 10:31], -1.6, atol=1e-3)
+
+
+def _noisy(img, sigma=3.0, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.clip(np.rint(img + rng.normal(0.0, sigma, img.shape)), 0, 255).astype(np.uint8)
+
+
+def _lumen_beside_dark_wall(rows=40, cols=60, wall_x=30):
+    """Bright lumen (200) for x < wall_x, dark wall (40) beyond; the mask is the lumen."""
+    img = np.full((rows, cols), 200.0)
+    img[:, wall_x:] = 40.0
+    mask = np.zeros((rows, cols), bool)
+    mask[:, :wall_x] = True
+    return img, mask
+
+
+def test_curvature_test_drops_the_wall_edge_keeps_a_void_touching_it():
+    img, mask = _lumen_beside_dark_wall()
+    void = (28.3, 20.4)  # centre 1.7 px inside the lumen: the void's disc reaches the wall
+    free = (12.6, 10.3)
+    img = _noisy(_disc_image(img.shape, [void, free], [90, 90], background=img))
+    kw = dict(KW, threshold=0.0, mask=mask, search_margin_px=3, max_elongation=100.0)
+    loose = detect_dog(img, **kw)
+    assert np.count_nonzero(loose.xy[:, 0] > 29.5) > 5  # the DoG alone answers all along the wall
+    strict = detect_dog(img, min_curvature_snr=6.0, **kw)
+    assert len(strict) == 2 and _nearest(strict.xy, free) < 0.3
+    # the dark wall pulls the parabola's centre onto it; the dark centroid in the lumen does not
+    assert 1.5 < _nearest(strict.xy, void) < 2.5
+    centred = detect_dog(img, min_curvature_snr=6.0, peak_map="curvature", refine="centroid", **kw)
+    assert len(centred) == 2
+    assert _nearest(centred.xy, void) < 0.5 and _nearest(centred.xy, free) < 0.3
+
+
+def test_depth_test_drops_dark_spots_beyond_the_lumen():
+    img, mask = _lumen_beside_dark_wall()
+    inside, outside = (12.0, 20.0), (33.0, 20.0)
+    img = np.array(img)
+    img[:, 30:] = 120.0  # a gray wall, with a dark spot in it
+    img = _noisy(_disc_image(img.shape, [inside, outside], [80, 80], background=img))
+    kw = dict(KW, threshold=0.0, min_snr=8.0)
+    both = detect_dog(img, **kw)
+    assert _nearest(both.xy, inside) < 0.3 and _nearest(both.xy, outside) < 0.3
+    # measured against the lumen's level (200), the spot in the wall (about 40) is 80 % dark
+    kept = detect_dog(img, max_depth=0.6, mask=mask, search_margin_px=4, **kw)
+    assert _nearest(kept.xy, inside) < 0.3 and _nearest(kept.xy, outside) > 2
+
+
+def test_search_margin_reaches_a_void_just_outside_the_mask():
+    img = _noisy(_disc_image((30, 40), [(21.5, 15.0)], [90]))
+    mask = np.zeros(img.shape, bool)
+    mask[:, :20] = True
+    assert len(detect_dog(img, threshold=5.0, mask=mask, **KW)) == 0
+    found = detect_dog(img, threshold=5.0, mask=mask, search_margin_px=2, **KW)
+    assert len(found) == 1 and _nearest(found.xy, (21.5, 15.0)) < 0.3
+
+
+def test_noise_units_scale_with_the_noise():
+    centres = [(10.0, 10.0), (30.0, 10.0)]
+    clean = _disc_image((20, 40), centres, [60, 20])
+    quiet, loud = _noisy(clean, sigma=2.0, seed=3), _noisy(clean, sigma=4.0, seed=3)
+    assert len(detect_dog(quiet, threshold=0.0, min_snr=10.0, **KW)) == 2
+    # twice the noise: the weak void's signal-to-noise ratio halves
+    strong_only = detect_dog(loud, threshold=0.0, min_snr=10.0, **KW)
+    assert len(strong_only) == 1 and _nearest(strong_only.xy, centres[0]) < 0.3
+    assert len(detect_dog(loud, threshold=0.0, min_snr=5.0, **KW)) == 2
+
+
+def test_curvature_peaks_find_discs_at_subpixel_positions():
+    centres = [(10.3, 12.6), (25.75, 9.2), (18.5, 27.45), (34.1, 30.9)]
+    img = _noisy(_disc_image((40, 44), centres, [80] * 4), sigma=1.0)
+    found = detect_dog(img, threshold=5.0, peak_map="curvature", min_curvature_snr=10.0, **KW)
+    assert len(found) == 4
+    for c in centres:
+        assert _nearest(found.xy, c) < 0.2
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(peak_map="hessian"), "peak_map"), (dict(curvature_sigma_px=0.0), "curvature_sigma_px"),
+    (dict(max_depth=1.5), "max_depth"), (dict(search_margin_px=-1), "search_margin_px"),
+    (dict(refine="gauss"), "refine"),
+])
+def test_bad_new_arguments(bad, match):
+    with pytest.raises(ValueError, match=match):
+        detect_dog(np.zeros((10, 10)), threshold=1.0, **KW, **bad)

@@ -9,7 +9,8 @@ Data flow::
     mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
         low-pass only over the mask's bounding box: outside it the masked image is constant)
     second_pass -> templates (in the mask's bounding box), blobs (in the mask), dog (the
-        difference-of-Gaussians voids, in the mask; off by default)
+        difference-of-Gaussians voids, in the mask grown by its margin, on the second pass or the
+        input frame; off by default)
     -> grouping -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
@@ -181,8 +182,9 @@ class Chain:
              lambda: self._match(p, outs["second_pass"].value, outs["mask"].value, template_state))
         step("blobs", ("second_pass", "mask"), None,
              lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
-        step("dog", ("second_pass", "mask"), None,
-             lambda: self._dog(p, outs["second_pass"].value, outs["mask"].value))
+        step("dog", ("input", "second_pass", "mask"), None,
+             lambda: self._dog(p, image if p["dog"]["image"] == "input" else outs["second_pass"].value,
+                               outs["mask"].value))
         step("grouping", ("templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
         step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
@@ -358,8 +360,13 @@ class Chain:
         try:
             found = dog.detect_dog(image, sigma_small_px=s["sigma_small_px"], sigma_large_px=s["sigma_large_px"],
                                    threshold=s["threshold"], min_separation_px=s["min_separation_px"],
-                                   max_elongation=s["max_elongation"],
-                                   roi=m.bbox, mask=m.mask)
+                                   max_elongation=s["max_elongation"], peak_map=s["peak_map"],
+                                   min_snr=s["min_snr"], curvature_sigma_px=s["curvature_sigma_px"],
+                                   min_curvature_snr=s["min_curvature_snr"], max_depth=s["max_depth"],
+                                   search_margin_px=s["search_margin_px"],
+                                   refine=s["refine"],
+                                   roi=None if m.mask is None else markers.mask_bbox(m.mask, s["search_margin_px"]),
+                                   mask=m.mask)
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))
         return _Out(found)

@@ -1,9 +1,24 @@
-"""Marker candidates from local contrast: minima of a difference of Gaussians (DoG).
+"""Marker candidates from local contrast: a difference of Gaussians (DoG) and the image's curvature.
 
 A marker is a small dark void in the bright lumen. ``blur(sigma_large) - blur(sigma_small)`` is
 positive where a spot is darker than its surroundings, whatever the lumen's brightness there,
 so one fixed threshold on it finds faint voids in an uneven lumen that global gray-level
 thresholds (:func:`~utmr.pipeline.markers.detect_blobs`) miss.
+
+The DoG also answers along the lumen's edge (the dark wall or background beside it) and on
+noise. Three optional tests tell voids apart, each off at its default:
+
+* noise units: the DoG response and the curvature are divided by their robust spread
+  (1.4826 x the median absolute deviation) over the lumen's interior (the mask shrunk by 3 px;
+  the whole search area without a mask), so thresholds read as signal-to-noise ratios whatever
+  the scan's window and noise;
+* curvature: the smaller principal curvature of the image blurred by ``curvature_sigma_px``
+  (the Hessian's smaller eigenvalue, positive at a dark spot). A spot curves upward in every
+  direction; a straight edge or a dark line (the wall) curves in one only, so its smaller
+  curvature is near zero, while a void touching the wall still curves along it;
+* depth: a void removes part of the lumen's signal; a spot darker than ``1 - max_depth`` of
+  the lumen level around it (the mean of the mask's pixels weighted by the large Gaussian) is
+  wall or background, not a void in the lumen.
 
 Conventions as in :mod:`.markers`: a point is ``[x, y]`` in px (x = column, y = row), the
 centre of the top-left pixel is ``(0.0, 0.0)``; ``roi`` is ``(x0, y0, x1, y1)``, end excluded.
@@ -14,10 +29,23 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets
+from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, refine_dark_centroid
 
 DOG_SOURCE = -2
 """``Candidates.source`` value of a candidate found by :func:`detect_dog`."""
+
+
+PEAK_MAPS = ("dog", "curvature")
+"""Maps whose local maxima :func:`detect_dog` takes for candidates."""
+
+REFINEMENTS = ("parabola", "centroid")
+"""How :func:`detect_dog` places a candidate's centre to sub-pixel."""
+
+NOISE_INSET_PX = 3
+"""The lumen's interior, where the noise is measured, is the mask shrunk by this many px."""
+
+MIN_NOISE_PIXELS = 50
+"""Fewer interior pixels than this and the noise is measured over the whole search area."""
 
 
 def detect_dog(
@@ -30,21 +58,38 @@ def detect_dog(
     max_elongation: float = 10.0,
     roi=None,
     mask=None,
+    peak_map: str = "dog",
+    min_snr: float = 0.0,
+    curvature_sigma_px: float = 1.0,
+    min_curvature_snr: float = 0.0,
+    max_depth: float = 1.0,
+    search_margin_px: int = 0,
+    refine: str = "parabola",
 ) -> Candidates:
-    """Dark spots as local maxima of ``blur_large - blur_small`` (Gaussian blurs of ``image``).
+    """Dark spots as local maxima of ``blur_large - blur_small`` (Gaussian blurs of ``image``)
+    or of the image's smaller principal curvature, kept when they pass the tests below.
 
     ``image`` (rows, cols), any numeric type (taken as float32 gray levels); ``sigma_small_px``
     < ``sigma_large_px`` Gaussian standard deviations in px; ``threshold`` the least DoG
     response in gray levels; ``min_separation_px`` (>= 1) the half-side in px of the square in
     which a peak must be the largest (a plateau of touching equal peaks gives one candidate).
-    ``max_elongation`` (>= 1) is the largest ratio of the response's two principal curvatures
+    ``max_elongation`` (>= 1) is the largest ratio of the peak map's two principal curvatures
     at a peak (from its 3 x 3 neighbourhood, as in Lowe's edge-response test): a spot has about
     1, a ridge along a dark line such as the rim of a wall much more, and is dropped.
     ``roi`` limits where centres may lie (the blurs see it grown by ``3 * sigma_large_px``);
-    ``mask`` (rows, cols) bool, when given, drops candidates whose nearest pixel is outside it.
+    ``mask`` (rows, cols) bool, when given, drops candidates whose nearest pixel is more than
+    ``search_margin_px`` (int px, >= 0) outside it (a margin reaches voids on the wall).
 
-    Centres are refined to sub-pixel by a parabola through each peak and its neighbours along x
-    and y. The score is the response relative to the surroundings' level
+    ``peak_map`` ("dog" or "curvature") is the map whose maxima are candidates; ``min_snr``
+    the least DoG response and ``min_curvature_snr`` the least smaller curvature (image
+    blurred by ``curvature_sigma_px``), both in noise units (see the module docstring; 0 = no
+    test); ``max_depth`` (0..1, 1 = no test) the largest fraction of the lumen level a void
+    may remove, measured on the small blur.
+
+    ``refine`` places centres to sub-pixel: "parabola" through each peak and its neighbours
+    along x and y of the peak map, or "centroid": the void's dark centroid
+    (:func:`~utmr.pipeline.markers.refine_dark_centroid`, within the mask grown by the margin
+    when a mask is given, so the dark wall beside a void does not pull its centre). The score is the DoG response relative to the surroundings' level
     (``response / blur_large``, clipped to [0, 1]); the size is ``2 * sqrt(2) * sigma_small_px``
     (the diameter of a disc the small blur matches), in px.
     """
@@ -57,6 +102,18 @@ def detect_dog(
         )
     if int(min_separation_px) < 1:
         raise ValueError(f"min_separation_px must be at least 1, got {min_separation_px}")
+    if float(max_elongation) < 1.0:
+        raise ValueError(f"max_elongation must be at least 1, got {max_elongation}")
+    if peak_map not in PEAK_MAPS:
+        raise ValueError(f"peak_map must be one of {', '.join(PEAK_MAPS)}, got {peak_map!r}")
+    if curvature_sigma_px <= 0:
+        raise ValueError(f"curvature_sigma_px must be positive, got {curvature_sigma_px}")
+    if not 0.0 <= max_depth <= 1.0:
+        raise ValueError(f"max_depth must lie in 0..1, got {max_depth}")
+    if int(search_margin_px) < 0:
+        raise ValueError(f"search_margin_px must be at least 0, got {search_margin_px}")
+    if refine not in REFINEMENTS:
+        raise ValueError(f"refine must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
     m = None
     if mask is not None:
         m = np.asarray(mask, bool)
@@ -65,18 +122,35 @@ def detect_dog(
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Candidates.empty()
-    pad = int(np.ceil(3.0 * sigma_large_px)) + 1
+    pad = int(np.ceil(3.0 * max(sigma_large_px, curvature_sigma_px))) + 1 + int(search_margin_px)
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
     crop = img[cy0:cy1, cx0:cx1].astype(np.float32)
-    large = cv2.GaussianBlur(crop, (0, 0), float(sigma_large_px), borderType=cv2.BORDER_REPLICATE)
-    response = large - cv2.GaussianBlur(crop, (0, 0), float(sigma_small_px), borderType=cv2.BORDER_REPLICATE)
+    lumen = None if m is None else np.ascontiguousarray(m[cy0:cy1, cx0:cx1])
+    large = _blur(crop, sigma_large_px)
+    small = _blur(crop, sigma_small_px)
+    response = large - small
+    curvature = None
+    if peak_map == "curvature" or min_curvature_snr > 0:
+        curvature = smaller_curvature(crop, curvature_sigma_px)
+    noisy = min_snr > 0 or min_curvature_snr > 0 or peak_map == "curvature"
+    interior = _interior(lumen, response.shape) if noisy else None
+    peak = response if peak_map == "dog" else curvature / _noise(curvature, interior)
     side = 2 * int(min_separation_px) + 1
-    peaks = (response >= cv2.dilate(response, np.ones((side, side), np.uint8))) & (response >= threshold)
-    # only peaks whose pixel lies in the ROI
+    peaks = (peak >= cv2.dilate(peak, np.ones((side, side), np.uint8))) & (response >= threshold)
+    if min_snr > 0:
+        peaks &= response >= min_snr * _noise(response, interior)
+    if min_curvature_snr > 0:
+        peaks &= curvature >= min_curvature_snr * _noise(curvature, interior)
+    if max_depth < 1.0 and lumen is not None:
+        peaks &= small >= (1.0 - max_depth) * _lumen_level(crop, lumen, sigma_large_px)
+    # only peaks whose pixel lies in the ROI (and near enough the mask)
     inner = np.zeros_like(peaks)
     inner[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0] = True
     peaks &= inner
+    search = None if lumen is None else _grown(lumen, int(search_margin_px))
+    if search is not None:
+        peaks &= search
     flat = np.flatnonzero(peaks)
     if flat.size == 0:
         return Candidates.empty()
@@ -84,23 +158,66 @@ def detect_dog(
     _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
     flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]
     ys, xs = np.divmod(flat, response.shape[1])
-    if float(max_elongation) < 1.0:
-        raise ValueError(f"max_elongation must be at least 1, got {max_elongation}")
-    ys, xs = _spot_like(response, ys, xs, float(max_elongation))
-    if m is not None:
-        inside = m[ys + cy0, xs + cx0]
-        ys, xs = ys[inside], xs[inside]
-        if ys.size == 0:
-            return Candidates.empty()
-    dx, dy = _parabolic_offsets(response, ys, xs)
-    xy = np.column_stack([cx0 + xs + dx, cy0 + ys + dy]).astype(np.float64)
+    ys, xs = _spot_like(peak, ys, xs, float(max_elongation))
+    if ys.size == 0:
+        return Candidates.empty()
+    size = np.full(len(ys), 2.0 * np.sqrt(2.0) * float(sigma_small_px))
+    if refine == "centroid":
+        local, _ = refine_dark_centroid(crop, np.column_stack([xs, ys]).astype(np.float64), size, mask=lumen)
+    else:
+        dx, dy = _parabolic_offsets(peak, ys, xs)
+        local = np.column_stack([xs + dx, ys + dy])
+    xy = (local + np.array([cx0, cy0])).astype(np.float64)
     value = response[ys, xs].astype(np.float64)
     score = np.clip(value / np.maximum(large[ys, xs].astype(np.float64), 1.0), 0.0, 1.0)
-    n = len(value)
-    return Candidates(
-        xy=xy, score=score, source=np.full(n, DOG_SOURCE, int),
-        size_px=np.full(n, 2.0 * np.sqrt(2.0) * float(sigma_small_px)),
-    )
+    return Candidates(xy=xy, score=score, source=np.full(len(value), DOG_SOURCE, int), size_px=size)
+
+
+def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    return cv2.GaussianBlur(image, (0, 0), float(sigma_px), borderType=cv2.BORDER_REPLICATE)
+
+
+def smaller_curvature(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    """The smaller eigenvalue of the Hessian of ``image`` (float32) blurred by ``sigma_px``
+    (3 x 3 Sobel second derivatives; gray levels per px², 8 times the finite differences):
+    positive where the image curves upward in every direction (a dark spot), near zero along an
+    edge or a line."""
+    blurred = _blur(np.asarray(image, np.float32), sigma_px)
+    dxx = cv2.Sobel(blurred, cv2.CV_32F, 2, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    dyy = cv2.Sobel(blurred, cv2.CV_32F, 0, 2, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    dxy = cv2.Sobel(blurred, cv2.CV_32F, 1, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    return 0.5 * (dxx + dyy - np.sqrt((dxx - dyy) ** 2 + 4.0 * dxy * dxy))
+
+
+def _interior(lumen: np.ndarray | None, shape) -> np.ndarray | None:
+    """The lumen shrunk by :data:`NOISE_INSET_PX` (None: too small, or no lumen given)."""
+    if lumen is None:
+        return None
+    side = 2 * NOISE_INSET_PX + 1
+    inside = cv2.erode(lumen.view(np.uint8), np.ones((side, side), np.uint8)).view(bool)
+    return inside if np.count_nonzero(inside) >= MIN_NOISE_PIXELS else None
+
+
+def _noise(values: np.ndarray, where: np.ndarray | None) -> float:
+    """1.4826 x the median absolute deviation of ``values`` at ``where`` (everywhere if None),
+    at least 1e-6."""
+    v = values[where] if where is not None else values.ravel()
+    return max(1.4826 * float(np.median(np.abs(v - np.median(v)))), 1e-6)
+
+
+def _lumen_level(image: np.ndarray, lumen: np.ndarray, sigma_px: float) -> np.ndarray:
+    """The mean of ``image`` over the ``lumen`` pixels, Gaussian-weighted (``sigma_px``) around
+    each pixel (normalised convolution); 0 far from the lumen."""
+    weight = lumen.astype(np.float32)
+    return _blur(image * weight, sigma_px) / np.maximum(_blur(weight, sigma_px), 1e-3)
+
+
+def _grown(lumen: np.ndarray, margin_px: int) -> np.ndarray:
+    if margin_px <= 0:
+        return lumen
+    side = 2 * margin_px + 1
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (side, side))
+    return cv2.dilate(lumen.view(np.uint8), disc).view(bool)
 
 
 def _spot_like(r: np.ndarray, ys: np.ndarray, xs: np.ndarray, max_ratio: float) -> tuple[np.ndarray, np.ndarray]:

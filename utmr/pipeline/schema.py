@@ -436,8 +436,9 @@ SCHEMA: tuple[Stage, ...] = (
                     ("min_inertia", "max_inertia"))),
     _stage("dog", "Local-contrast voids (DoG)",
            "Dark spots as local maxima of a difference of Gaussians (large blur minus small "
-           "blur) in the mask's bounding box, kept inside the mask; finds faint voids in an "
-           "uneven lumen.",
+           "blur) or of the image's curvature, in and near the mask; finds faint voids in an "
+           "uneven lumen and voids on the wall. Optional tests in noise units (response, "
+           "curvature) and against the lumen level (depth) keep the wall and noise out.",
            [
                _p("sigma_small_px", "float", 0.7, 0.3, 10.0, 0.1, unit="px",
                  help="Standard deviation of the small Gaussian (about the void's radius / 1.4)."),
@@ -448,9 +449,39 @@ SCHEMA: tuple[Stage, ...] = (
                _p("min_separation_px", "int", 2, 1, 20, 1, unit="px",
                  help="A candidate is the largest response within this many px along x and y."),
                _p("max_elongation", "float", 10.0, 1.0, 100.0, 0.5,
-                 help="Largest ratio of the response's principal curvatures at a candidate "
+                 help="Largest ratio of the peak map's principal curvatures at a candidate "
                  "(1 = round spot; larger lets ridges along dark lines, such as a wall's rim, "
                  "through)."),
+               _p("image", "choice", "masked", choices=("masked", "input"),
+                 required=False,
+                 help="Image searched: the masked image (after the second pass) or the chain's "
+                 "input frame, whose lumen edge is untouched."),
+               _p("peak_map", "choice", "dog", choices=("dog", "curvature"),
+                 required=False,
+                 help="Candidates are the local maxima of the DoG response or of the image's "
+                 "smaller principal curvature."),
+               _p("min_snr", "float", 0.0, 0.0, 50.0, 0.1, unit="noise sd",
+                 required=False,
+                 help="Least DoG response in units of its noise spread inside the lumen (0 = no test)."),
+               _p("curvature_sigma_px", "float", 1.0, 0.3, 10.0, 0.1, unit="px",
+                 required=False,
+                 help="Blur before the curvature is measured."),
+               _p("min_curvature_snr", "float", 0.0, 0.0, 50.0, 0.1, unit="noise sd",
+                 required=False,
+                 help="Least smaller principal curvature in units of its noise spread inside the "
+                 "lumen: a spot curves in every direction, an edge or a wall line in one only "
+                 "(0 = no test)."),
+               _p("max_depth", "float", 1.0, 0.0, 1.0, 0.01,
+                 required=False,
+                 help="Largest fraction of the lumen level around it a void may remove; darker "
+                 "spots are wall or background (1 = no test)."),
+               _p("search_margin_px", "int", 0, 0, 20, 1, unit="px",
+                 required=False,
+                 help="Candidates may lie this far outside the mask (voids on the wall)."),
+               _p("refine", "choice", "parabola", choices=("parabola", "centroid"),
+                 required=False,
+                 help="Sub-pixel centre: a parabola through the peak, or the void's dark centroid "
+                 "within the mask (the wall beside a void does not pull it)."),
            ],
            default_enabled=False, required=False, ordered=(("sigma_small_px", "sigma_large_px"),),
            strict_order=True),
