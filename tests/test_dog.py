@@ -239,3 +239,31 @@ def test_curvature_peaks_find_discs_at_subpixel_positions():
 def test_bad_new_arguments(bad, match):
     with pytest.raises(ValueError, match=match):
         detect_dog(np.zeros((10, 10)), threshold=1.0, **KW, **bad)
+
+
+def test_chain_searches_the_input_frame_beyond_the_mask_when_asked():
+    from utmr.pipeline import Chain
+    from utmr.pipeline.params import Params
+
+    rows, cols = 60, 80
+    lumen = np.full((rows, cols), 30.0)
+    lumen[:, 20:50] = 200.0  # the lumen's last column is x = 49
+    on_wall, free = (46.5, 22.3), (34.6, 40.2)
+    img = _noisy(_disc_image((rows, cols), [on_wall, free], [90, 90], background=lumen), sigma=2.0)
+    params = Params.defaults().replace({
+        "mask.seed": (35.0, 30.0), "blobs.enabled": False, "templates.enabled": False, "dog.enabled": True,
+        "dog.image": "input", "dog.threshold": 0.0, "dog.min_curvature_snr": 6.0, "dog.peak_map": "curvature",
+        "dog.search_margin_px": 2, "dog.refine": "centroid", "dog.max_elongation": 100.0})
+    chain = Chain(params)
+    result = chain.run(img)
+    assert result.mask is not None and not result.mask[22, 50]
+    assert "dog" not in result.reasons
+    found = result.blob_candidates.xy
+    assert len(found) == 2
+    assert _nearest(found, on_wall) < 0.4 and _nearest(found, free) < 0.3
+    # the masked image's filled outside makes a false edge all along the mask's border
+    masked = Chain(params.replace({"dog.image": "masked"})).run(img).blob_candidates.xy
+    assert len(masked) > 10
+    # only the DoG stage runs again when one of its parameters changes
+    again = chain.run(img, params=params.replace({"dog.min_curvature_snr": 7.0}))
+    assert "dog" not in again.cached and {"mask", "blobs", "filter"} <= again.cached
