@@ -135,13 +135,14 @@ def detect_dog(
         curvature = smaller_curvature(crop, curvature_sigma_px)
     noisy = min_snr > 0 or min_curvature_snr > 0 or peak_map == "curvature"
     interior = _interior(lumen, response.shape) if noisy else None
-    peak = response if peak_map == "dog" else curvature / _noise(curvature, interior)
+    curvature_noise = None if curvature is None else _noise(curvature, interior)
+    peak = response if peak_map == "dog" else curvature / curvature_noise
     side = 2 * int(min_separation_px) + 1
     peaks = (peak >= cv2.dilate(peak, np.ones((side, side), np.uint8))) & (response >= threshold)
     if min_snr > 0:
         peaks &= response >= min_snr * _noise(response, interior)
     if min_curvature_snr > 0:
-        peaks &= curvature >= min_curvature_snr * _noise(curvature, interior)
+        peaks &= curvature >= min_curvature_snr * curvature_noise
     if max_depth < 1.0 and lumen is not None:
         peaks &= small >= (1.0 - max_depth) * _lumen_level(crop, lumen, sigma_large_px)
     # only peaks whose pixel lies in the ROI (and near enough the mask)
