@@ -238,31 +238,39 @@ def match_templates(
 
 
 @functools.lru_cache(maxsize=16)
-def _square_offsets(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(dx, dy) int offsets of every pixel in the square of half-side ``radius``, row by row,
-    and the same as float64 (read-only)."""
+def _square_offsets(radius: int) -> tuple[np.ndarray, ...]:
+    """Offsets of every pixel in the square of half-side ``radius``, row by row: dx, dy (int,
+    for flat indices), dx, dy as float64, and the float64 matrix (pixels, 2) of [dx, dy]
+    (read-only)."""
     d = np.arange(-radius, radius + 1)
     dx = np.tile(d, len(d))
     dy = np.repeat(d, len(d))
-    out = (dx, dy, dx.astype(np.float64), dy.astype(np.float64))
+    out = (dx, dy, dx.astype(np.float64), dy.astype(np.float64), np.column_stack([dx, dy]).astype(np.float64))
     for a in out:
         a.flags.writeable = False
     return out
 
 
+def _square_indices(shape, start: np.ndarray, half: int) -> np.ndarray:
+    """Flat indices (n, pixels) into an image of ``shape`` of the square of half-side ``half``
+    around each (int) ``start`` [x, y], clamped to the image near its border."""
+    h, w = shape
+    dx, dy = _square_offsets(half)[:2]
+    sx, sy = start.T
+    (lo_x, lo_y), (hi_x, hi_y) = start.min(axis=0), start.max(axis=0)
+    if lo_x >= half and lo_y >= half and hi_x < w - half and hi_y < h - half:
+        return (sy * w + sx)[:, None] + (dy * w + dx)
+    return np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
+
+
 def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarray | None, iterations: int):
     """Work of :func:`refine_dark_centroid`; also returns the fraction of lumen pixels in
     each void's ring (1 without a mask). Every pixel of a square around each start is read
-    at once (n voids x the square's pixels); sums over it are matrix products."""
-    h, w = img.shape
+    at once (n voids x the square's pixels); sums over it are reductions and matrix products."""
     half = int(np.ceil(radius.max() + 3.5)) + 2
-    dx, dy, fdx, fdy = _square_offsets(half)
+    fdx, fdy, fd = _square_offsets(half)[2:]
     start = np.floor(xy + 0.5)
-    sx, sy = start.astype(np.intp).T
-    if sx.min() >= half and sy.min() >= half and sx.max() < w - half and sy.max() < h - half:
-        flat = (sy * w + sx)[:, None] + (dy * w + dx)
-    else:
-        flat = np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
+    flat = _square_indices(img.shape, start.astype(np.intp), half)
     vals = img.ravel()[flat].astype(np.float64)
     off = start - xy  # offset of the start pixel from the point
     fx = off[:, :1] + fdx
@@ -276,17 +284,18 @@ def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarra
     if mask is not None:
         lumen = mask.ravel()[flat]
         ring &= lumen
-        inner = near & lumen
+        near_lumen = near & lumen
     else:
-        inner = near
+        near_lumen = near
     n_ring = ring.sum(axis=1)
-    level = (vals * ring).sum(axis=1) / np.maximum(n_ring, 1)
-    core = np.where(inner, vals, np.inf).min(axis=1)
+    level = np.add.reduce(vals, axis=1, where=ring) / np.maximum(n_ring, 1)
+    core = np.minimum.reduce(vals, axis=1, where=near_lumen, initial=np.inf)
     depth = np.maximum(level - core, 0.0)
     depth[(n_ring == 0) | ~np.isfinite(core)] = 0.0
     dark = np.maximum((level - 0.4 * depth)[:, None] - vals, 0.0)
     if lumen is not None:
         dark *= lumen
+    live = depth > 0
     shift = np.zeros_like(xy)
     weight = dark * near
     for it in range(max(int(iterations), 1)):
@@ -295,9 +304,9 @@ def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarra
             uy = fy - shift[:, 1:]
             weight = dark * (ux * ux + uy * uy <= r_in2)
         total = weight.sum(axis=1)
-        ok = (total > 0) & (depth > 0)
+        ok = (total > 0) & live
         # sum of weight * (f - shift) along x and y, with f = off + the square's offsets
-        step = np.column_stack([weight @ fdx, weight @ fdy]) + (off - shift) * total[:, None]
+        step = weight @ fd + (off - shift) * total[:, None]
         shift = shift + np.where(ok[:, None], step / np.where(ok, total, 1.0)[:, None], 0.0)
     score = np.minimum(depth / np.maximum(level, 1e-12), 1.0)
     return xy + shift, score, n_ring / np.maximum(n_all, 1)
@@ -331,19 +340,17 @@ def refine_dark_centroid(
 
 def _level_range(min_threshold: float, max_threshold: float, step: float, lo: float, hi: float):
     """The detector's thresholds ``min_threshold``, ``+ step``, ... below ``max_threshold``
-    (accumulated as OpenCV does) cut to those that split an image whose values lie in
-    ``lo .. hi`` (a threshold below ``lo`` makes it all white, one at or above ``hi`` all
-    black: no blob either way). Returns the (min, max) thresholds to give the detector, or
-    None if no threshold is left."""
-    levels = []
-    t = float(min_threshold)
-    while t < max_threshold:
-        if lo <= t < hi:
-            levels.append(t)
-        t += float(step)
-    if not levels:
+    (accumulated one step at a time, as OpenCV does) cut to those that split an image whose
+    values lie in ``lo .. hi`` (a threshold below ``lo`` makes it all white, one at or above
+    ``hi`` all black: no blob either way). Returns the (min, max) thresholds to give the
+    detector, or None if no threshold is left."""
+    count = int(np.ceil((float(max_threshold) - float(min_threshold)) / float(step))) + 1
+    ladder = np.add.accumulate(np.r_[float(min_threshold), np.full(count, float(step))])
+    ladder = ladder[ladder < max_threshold]
+    levels = ladder[(ladder >= lo) & (ladder < hi)]
+    if not len(levels):
         return None
-    return levels[0], min(levels[-1] + 0.5 * float(step), float(max_threshold))
+    return float(levels[0]), min(float(levels[-1]) + 0.5 * float(step), float(max_threshold))
 
 
 _TINY = 1e-12
