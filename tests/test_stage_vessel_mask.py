@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from utmr.pipeline.vessel_mask import MaskError, apply_mask, auto_seed, close_region, fill_holes, flood_fill_mask
+from utmr.pipeline.vessel_mask import (MaskError, _closed, apply_mask, auto_seed, close_region, fill_holes,
+                                      flood_fill_mask)
 
 
 def _ring(shape=(80, 100), center=(50, 40), radius=20):
@@ -143,6 +144,18 @@ def test_closing_on_the_bounding_box_equals_closing_the_whole_frame(size):
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
     assert np.array_equal(close_region(region, size), cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel))
 
+
+
+@pytest.mark.parametrize("size", [1, 2, 5, 8, 21, 27])
+def test_closing_by_kernel_rows_equals_opencv_closing(size):
+    # the closing is computed from the ellipse's rows (odd sizes) or by OpenCV (even sizes):
+    # the same pixels as cv2.morphologyEx with OpenCV's default border, on random boxes
+    rng = np.random.default_rng(100 + size)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    for _ in range(20):
+        rows, cols = (int(v) for v in rng.integers(1, 60, 2))
+        box = (rng.random((rows, cols)) < rng.uniform(0.02, 0.5)).astype(np.uint8)
+        assert np.array_equal(_closed(box, size), cv2.morphologyEx(box, cv2.MORPH_CLOSE, kernel))
 
 def test_apply_mask_edge_fill_of_an_even_rim_is_the_lower_middle_mean():
     image = np.full((6, 6), 250, np.uint8)

@@ -14,6 +14,8 @@ frame.
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -77,7 +79,64 @@ def _grown_box(rect, margin: int, shape) -> tuple[int, int, int, int]:
 
 
 def _closed(box: np.ndarray, size: int) -> np.ndarray:
-    return cv2.morphologyEx(box, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+    """Closing of a 0/1 uint8 ``box`` with the ``size`` px ellipse, with OpenCV's default border
+    (outside pixels never add to the dilation nor remove from the erosion): exactly
+    ``cv2.morphologyEx(box, MORPH_CLOSE, ellipse)``, through :func:`_ellipse_pass` where the
+    ellipse's rows are centred on its anchor (odd sizes)."""
+    rows = _ellipse_rows(int(size))
+    if rows is None:
+        return cv2.morphologyEx(box, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+    return _ellipse_pass(_ellipse_pass(box, rows, dilate=True), rows, dilate=False)
+
+
+@functools.lru_cache(maxsize=32)
+def _ellipse_rows(size: int) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """The rows of OpenCV's ``size`` px ellipse kernel as (row offsets from the anchor, px;
+    half-widths, px), or None if a row is not centred on the anchor's column."""
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    anchor = size // 2
+    offsets, halves = [], []
+    for i, row in enumerate(kernel):
+        cols = np.flatnonzero(row)
+        if len(cols) == 0:
+            continue
+        half = anchor - int(cols[0])
+        if half < 0 or int(cols[-1]) != anchor + half or len(cols) != 2 * half + 1:
+            return None
+        offsets.append(i - anchor)
+        halves.append(half)
+    return tuple(offsets), tuple(halves)
+
+
+def _ellipse_pass(box: np.ndarray, rows, *, dilate: bool) -> np.ndarray:
+    """Dilation (or erosion) of a 0/1 uint8 ``box`` by a kernel given as ``rows`` (row offsets,
+    half-widths; see :func:`_ellipse_rows`): the maximum (minimum) over the kernel's rows of the
+    box's running maximum (minimum) over the row's width, shifted by the row's offset. On 0/1
+    pixels maximum and minimum are bitwise or and and, so whole rows are combined 8 pixels at
+    a time. The box is padded with 0 for a dilation and 1 for an erosion (OpenCV's border)."""
+    offsets, halves = rows
+    h, w = box.shape
+    side, top, bottom = max(halves), -min(offsets), max(offsets)
+    width = -(-(w + 2 * side) // 8) * 8
+    fill = 0 if dilate else 1
+    op = np.bitwise_or if dilate else np.bitwise_and
+    padded = np.full((h + top + bottom, width), fill, np.uint8)
+    padded[top:top + h, side:side + w] = box
+    # running[k]: flat rows, each pixel combined with the k pixels either side (exact in the
+    # box's columns: the padding is at least ``side`` wide, so no window crosses a row end)
+    flat = padded.ravel()
+    running = [flat]
+    for k in range(1, side + 1):
+        wider = np.full_like(flat, fill)
+        op(running[-1][:-2], running[-1][2:], out=wider[1:-1])
+        if k == 1:
+            op(wider[1:-1], flat[1:-1], out=wider[1:-1])
+        running.append(wider)
+    out = None
+    for dy, half in zip(offsets, halves):
+        chunk = running[half][(top + dy) * width:(top + dy + h) * width].view(np.uint64)
+        out = chunk.copy() if out is None else op(out, chunk, out=out)
+    return out.view(np.uint8).reshape(h, width)[:, side:side + w].copy()
 
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
