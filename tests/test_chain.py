@@ -218,3 +218,18 @@ def test_values_with_equal_python_hashes_still_invalidate_the_cache():
     second = chain.run(frame, params=chain.params.replace({"slicing.offset": -2}))
     assert "slicing" not in second.cached
     assert np.array_equal(second.images["sliced"].astype(int), first.images["sliced"].astype(int) - (frame > 1))
+
+
+def test_off_path_markers_kept_or_dropped():
+    # four dots down the tube and a fifth 7 px beside the second: a side branch of the ordering tree
+    side = (DOTS[1][0] + (-8.0), DOTS[1][1])
+    dots = np.vstack([DOTS[:4], [side]])
+    frame = tube_frame(dots)
+    kept = Chain().run(frame)
+    assert len(kept.markers.xy) == 5 and len(kept.detected_xy) == 5
+    assert len(kept.wire.markers_xy) == 4
+    dropped = Chain(Params.defaults().replace({"wire.off_path": "drop"})).run(frame)
+    assert len(dropped.detected_xy) == 4
+    on_wire, _ = _matched(dropped.detected_xy, DOTS[:4], 1.0)
+    assert on_wire.all()
+    assert np.allclose(dropped.detected_xy, dropped.wire.markers_xy)

@@ -400,6 +400,8 @@ class Chain:
         except ValueError as error:
             return _Out(_WireOut(None, selected), str(error))
         on_path = selected[fitted.order]
+        if s["off_path"] == "drop":
+            return _Out(_WireOut(fitted, on_path))
         off_path = np.ones(len(found.xy), bool)
         off_path[on_path] = False
         return _Out(_WireOut(fitted, np.concatenate([on_path, selected[off_path[selected]]])))

@@ -503,6 +503,10 @@ SCHEMA: tuple[Stage, ...] = (
                _p("max_gap_mm", "float", 0.0, 0.0, 200.0, 1.0, unit="mm",
                  help="Markers are linked when closer than this; only the largest linked group "
                  "is the wire (drops isolated false markers); 0 = keep all."),
+               _p("off_path", "choice", "keep", choices=("keep", "drop"), required=False,
+                 help="Markers of the group that are not on the wire's path (side branches of "
+                 "the tree that orders them, or ahead of a large tip marker; usually false "
+                 "detections): kept among the detections or dropped."),
            ]),
     _stage("walls", "Wall distance",
            "Distance from the wire to the vessel wall along sparse rays (or the exact EDT).",
