@@ -222,7 +222,7 @@ def test_values_with_equal_python_hashes_still_invalidate_the_cache():
 
 def test_off_path_markers_kept_or_dropped():
     # four dots down the tube and a fifth 7 px beside the second: a side branch of the ordering tree
-    side = (DOTS[1][0] + (-8.0), DOTS[1][1])
+    side = (DOTS[1][0] - 7.0, DOTS[1][1])
     dots = np.vstack([DOTS[:4], [side]])
     frame = tube_frame(dots)
     kept = Chain().run(frame)
