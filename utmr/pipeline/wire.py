@@ -100,7 +100,7 @@ def _tree_distances(neighbours: list[list[int]], dist: list[list[float]], start:
     return length, pred
 
 
-def _longest_tree_path(points: np.ndarray) -> np.ndarray:
+def _longest_tree_path(points: np.ndarray) -> list[int]:
     """Indices of the points along the diameter of their Euclidean minimum spanning tree."""
     dist = cdist(points, points).tolist()
     neighbours = _minimum_spanning_tree(dist)
@@ -110,15 +110,17 @@ def _longest_tree_path(points: np.ndarray) -> np.ndarray:
     path = [max(range(len(from_a)), key=from_a.__getitem__)]
     while path[-1] != a:
         path.append(pred[path[-1]])
-    return np.array(path[::-1], dtype=np.intp)
+    return path[::-1]
 
 
-def _largest_is_tip(path: np.ndarray, size: np.ndarray) -> np.ndarray | None:
-    """``path`` cut at and starting from its dominant largest marker (rule 1), or None."""
-    sizes = size[path]
-    big = int(np.argmax(sizes))
-    others = np.delete(sizes, big)
-    if not sizes[big] >= SIZE_RATIO * others.max():
+def _largest_is_tip(path: list[int], size: list[float]) -> list[int] | None:
+    """``path`` cut at and starting from its dominant largest marker (rule 1), or None (also
+    when a size on the path is NaN)."""
+    sizes = [size[i] for i in path]
+    if any(v != v for v in sizes):
+        return None
+    big = sizes.index(max(sizes))
+    if not sizes[big] >= SIZE_RATIO * max(sizes[:big] + sizes[big + 1 :]):
         return None
     before, after = big, len(path) - 1 - big
     if min(before, after) > MAX_AHEAD_OF_TIP:
@@ -127,21 +129,22 @@ def _largest_is_tip(path: np.ndarray, size: np.ndarray) -> np.ndarray | None:
 
 
 def _tip_is_last(ends_xy, ends_size, ends_score, shape) -> tuple[bool, str]:
-    """Whether the tip is the second of the two end markers, and the rule (2-5) that decided."""
+    """Whether the tip is the second of the two end markers (``ends_xy`` two [x, y] px, sizes
+    and scores two floats or None), and the rule (2-5) that decided."""
     if ends_size is not None:
-        small, large = sorted(float(v) for v in ends_size)
+        small, large = sorted(ends_size)
         if (small > 0 and large / small >= SIZE_RATIO) or (small <= 0 < large):
-            return bool(ends_size[1] > ends_size[0]), "end_size"
-    if ends_score is not None and abs(float(ends_score[1] - ends_score[0])) >= SCORE_MARGIN:
-        return bool(ends_score[1] > ends_score[0]), "score"
+            return ends_size[1] > ends_size[0], "end_size"
+    if ends_score is not None and abs(ends_score[1] - ends_score[0]) >= SCORE_MARGIN:
+        return ends_score[1] > ends_score[0], "score"
+    (x0, y0), (x1, y1) = ends_xy
     if shape is not None:
         h, w = shape
-        x, y = ends_xy[:, 0], ends_xy[:, 1]
-        border = np.minimum(np.minimum(x, w - 1 - x), np.minimum(y, h - 1 - y))
-        if abs(float(border[1] - border[0])) >= BORDER_MARGIN_PX:
-            return bool(border[1] > border[0]), "border"
-    (x0, y0), (x1, y1) = ends_xy
-    return bool((y1, x1) < (y0, x0)), "upper"
+        b0 = min(min(x0, w - 1 - x0), min(y0, h - 1 - y0))
+        b1 = min(min(x1, w - 1 - x1), min(y1, h - 1 - y1))
+        if abs(b1 - b0) >= BORDER_MARGIN_PX:
+            return b1 > b0, "border"
+    return (y1, x1) < (y0, x0), "upper"
 
 
 def fit_wire(
@@ -174,37 +177,47 @@ def fit_wire(
         raise ValueError("marker positions must be finite")
     if len(pts) < 2:
         raise ValueError("fewer than 2 markers")
-    path = _longest_tree_path(pts) if len(pts) > 2 else np.arange(2)
-    step = np.abs(np.diff(pts[path], axis=0)).max(axis=1)
-    path = path[np.concatenate([[True], step > 1e-6])]
+    xy = pts.tolist()
+    path = _longest_tree_path(pts) if len(pts) > 2 else [0, 1]
+    path = path[:1] + [j for i, j in zip(path, path[1:])
+                       if max(abs(xy[j][0] - xy[i][0]), abs(xy[j][1] - xy[i][1])) > 1e-6]
     if len(path) < 2:
         raise ValueError("fewer than 2 markers")
-    size = None if marker_size is None else np.asarray(marker_size, np.float64).reshape(-1)
+    size = None if marker_size is None else np.asarray(marker_size, np.float64).reshape(-1).tolist()
     cut = None if size is None else _largest_is_tip(path, size)
     if cut is not None:
         path, rule = cut, "largest"
     else:
-        ends = path[[0, -1]]
-        score = None if marker_score is None else np.asarray(marker_score, np.float64).reshape(-1)[ends]
-        shape = None if mask is None else np.shape(mask)
-        last, rule = _tip_is_last(pts[ends], None if size is None else size[ends], score, shape)
+        ends = (path[0], path[-1])
+        score = None if marker_score is None else np.asarray(marker_score, np.float64).reshape(-1).tolist()
+        last, rule = _tip_is_last([xy[e] for e in ends], None if size is None else [size[e] for e in ends],
+                                  None if score is None else [score[e] for e in ends],
+                                  None if mask is None else np.shape(mask))
         if last:
             path = path[::-1]
     ordered = pts[path]
     m = len(ordered)
-    chord = np.hypot(*np.diff(ordered, axis=0).T)
-    u = np.concatenate([[0.0], np.cumsum(chord)])
+    gaps = ordered[1:] - ordered[:-1]
+    u = np.empty(m)
+    u[0] = 0.0
+    np.cumsum(np.hypot(gaps[:, 0], gaps[:, 1]), out=u[1:])
     u /= u[-1]
     k = min(int(degree), m - 1)
-    tck, _ = splprep([ordered[:, 0], ordered[:, 1]], u=u, k=k, s=0)
-    steps = np.arange(samples_per_gap) / samples_per_gap
-    us = np.concatenate([(u[:-1, None] + np.diff(u)[:, None] * steps[None, :]).ravel(), [1.0]])
-    sx, sy = splev(us, tck)
-    spline = np.column_stack([sx, sy])
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(spline, axis=0).T))])
+    tck, _ = splprep(ordered.T, u=u, k=k, s=0)
+    # parameters of the samples: samples_per_gap equal steps across each gap, then the end
+    us = np.empty(samples_per_gap * (m - 1) + 1)
+    np.add(u[:-1, None], (u[1:] - u[:-1])[:, None] * (np.arange(samples_per_gap) / samples_per_gap),
+           out=us[:-1].reshape(m - 1, samples_per_gap))
+    us[-1] = 1.0
+    spline = np.empty((len(us), 2))
+    spline[:, 0], spline[:, 1] = splev(us, tck)
+    steps = spline[1:] - spline[:-1]
+    arc = np.empty(len(us))
+    arc[0] = 0.0
+    np.cumsum(np.hypot(steps[:, 0], steps[:, 1]), out=arc[1:])
     return Wire(
         markers_xy=ordered,
-        order=path.astype(int),
+        order=np.array(path, int),
         tip_xy=ordered[0].copy(),
         tip_rule=rule,
         spline_xy=spline,
