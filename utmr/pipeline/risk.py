@@ -23,6 +23,9 @@ TIP_RGB = (255, 255, 255)
 BOX_RGB = (255, 160, 0)
 MIN_RGB = (255, 80, 80)
 
+_RAMP = np.ascontiguousarray(np.array([RED, YELLOW, GREEN], np.float64).T)
+"""Per channel (rows R, G, B), its values at danger, medium and safe."""
+_RAMP.setflags(write=False)
 _SHIFT = 4
 _ONE = 1 << _SHIFT
 
@@ -42,12 +45,12 @@ def risk_colors(distance_mm, *, safe_mm: float, medium_mm: float, danger_mm: flo
     if len(d) < 2:
         return np.zeros((0, 3), np.uint8)
     seg = np.minimum(d[:-1], d[1:])
-    levels = [danger_mm, medium_mm, safe_mm]
-    rgb = np.empty((len(seg), 3), np.uint8)
+    levels = np.array([danger_mm, medium_mm, safe_mm], np.float64)
+    ramps = np.empty((len(seg), 3))
     for c in range(3):
-        ramp = np.interp(seg, levels, [RED[c], YELLOW[c], GREEN[c]])
-        rgb[:, c] = np.floor(ramp + 0.5)
-    return rgb
+        ramps[:, c] = np.interp(seg, levels, _RAMP[c])
+    ramps += 0.5
+    return np.floor(ramps, out=ramps).astype(np.uint8)
 
 
 def _fixed(xy: np.ndarray, scale: float) -> np.ndarray:
