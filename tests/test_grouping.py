@@ -95,6 +95,23 @@ def test_components_match_scipy_on_random_clouds():
         assert sorted(markers.count.tolist()) == sorted(np.bincount(labels).tolist())
 
 
+def test_few_and_many_candidates_group_alike(monkeypatch):
+    """The dense path (plain-Python union-find) and the k-d tree path (numpy) give the same
+    markers, bit for bit."""
+    import utmr.pipeline.grouping as grouping
+
+    rng = np.random.default_rng(5)
+    for n in (2, 40, 120):
+        xy = rng.uniform(0, 40, (n, 2))
+        dense = group_candidates(cands(xy), distance_px=3.0)
+        monkeypatch.setattr(grouping, "_DENSE_MAX", 0)
+        tree = group_candidates(cands(xy), distance_px=3.0)
+        monkeypatch.undo()
+        for a, b in ((dense.xy, tree.xy), (dense.score, tree.score), (dense.count, tree.count),
+                     (dense.size_px, tree.size_px)):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
 def test_a_long_chain_is_one_marker():
     xy = np.column_stack([np.arange(40) * 1.0, np.zeros(40)])[np.random.default_rng(2).permutation(40)]
     markers = group_candidates(cands(xy), distance_px=1.0)

@@ -48,16 +48,7 @@ def distance_mm_to_px(distance_mm: float, spacing_mm) -> float:
 
 _DENSE_MAX = 128
 """Up to this many candidates the pairs come from the dense distance matrix (cheaper than a
-k-d tree for few points)."""
-
-
-def _pairs(xy: np.ndarray, distance_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Index arrays (a, b) of the candidate pairs at most ``distance_px`` apart (each pair at
-    least once; pairs of a node with itself may be included)."""
-    if len(xy) <= _DENSE_MAX:
-        return np.nonzero(cdist(xy, xy, "sqeuclidean") <= distance_px * distance_px)
-    pairs = cKDTree(xy).query_pairs(distance_px, output_type="ndarray")
-    return pairs[:, 0], pairs[:, 1]
+k-d tree for few points) and are joined in plain Python (cheaper than numpy for few)."""
 
 
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -76,6 +67,47 @@ def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # root[i] is now the lowest node of i's component: number the roots in increasing order.
     rank = (root == np.arange(n)).cumsum() - 1
     return rank[root]
+
+
+def _few_components(n: int, a: list[int], b: list[int]) -> tuple[list[int], int]:
+    """:func:`_components` for few nodes, and the number of components: union-find in plain
+    Python, every root its component's lowest node."""
+    root = list(range(n))
+    for i, j in zip(a, b):
+        while root[i] != i:
+            i = root[i]
+        while root[j] != j:
+            j = root[j]
+        if i < j:
+            root[j] = i
+        elif j < i:
+            root[i] = j
+    labels = [0] * n
+    k = 0
+    for i in range(n):
+        r = root[i]
+        if r == i:
+            labels[i] = k
+            k += 1
+        else:
+            while root[r] != r:
+                r = root[r]
+            labels[i] = labels[r]
+    return labels, k
+
+
+def _labels(xy: np.ndarray, distance_px: float) -> tuple[np.ndarray, int]:
+    """Single-linkage labels of the candidates at ``xy`` (see :func:`_components`) and their
+    number: up to :data:`_DENSE_MAX` candidates the pairs come from the dense distance matrix
+    and are joined in plain Python, beyond that from a k-d tree and joined in numpy."""
+    n = len(xy)
+    if n <= _DENSE_MAX:
+        a, b = np.nonzero(cdist(xy, xy, "sqeuclidean") <= distance_px * distance_px)
+        labels, k = _few_components(n, a.tolist(), b.tolist())
+        return np.array(labels), k
+    pairs = cKDTree(xy).query_pairs(distance_px, output_type="ndarray")
+    labels = _components(n, pairs[:, 0], pairs[:, 1])
+    return labels, int(labels.max()) + 1
 
 
 def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
@@ -101,8 +133,7 @@ def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     xy = candidates.xy[order]
     score = candidates.score[order]
     size = candidates.size_px[order]
-    labels = _components(n, *_pairs(xy, float(distance_px)))
-    m = int(labels.max()) + 1
+    labels, m = _labels(xy, float(distance_px))
     weight = np.maximum(score, 1e-6)
     wsum = np.bincount(labels, weight, m)
     cx = np.bincount(labels, weight * xy[:, 0], m) / wsum
