@@ -54,18 +54,25 @@ class TipAngle:
     wire_start_xy: np.ndarray
 
 
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
 def _edge_pixels(mask: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
     """(n, 2) float32 [x, y] of lumen pixels with a background 4-neighbour in columns x0..x1-1,
-    rows y0..y1-1."""
+    rows y0..y1-1, in raster order (row by row)."""
     h, w = mask.shape
-    padded = np.zeros((y1 - y0 + 2, x1 - x0 + 2), bool)
     sy0, sy1 = max(y0 - 1, 0), min(y1 + 1, h)
     sx0, sx1 = max(x0 - 1, 0), min(x1 + 1, w)
-    padded[sy0 - (y0 - 1) : sy1 - (y0 - 1), sx0 - (x0 - 1) : sx1 - (x0 - 1)] = mask[sy0:sy1, sx0:sx1]
-    core = padded[1:-1, 1:-1]
-    interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
-    ys, xs = np.nonzero(core & ~interior)
-    return np.column_stack([xs + x0, ys + y0]).astype(np.float32)
+    # the box and a ring of neighbours as 0 / 1, background beyond the image
+    padded = cv2.copyMakeBorder(mask[sy0:sy1, sx0:sx1].view(np.uint8), sy0 - (y0 - 1), y1 + 1 - sy1,
+                                sx0 - (x0 - 1), x1 + 1 - sx1, cv2.BORDER_CONSTANT, value=0)
+    # edge pixels: lumen minus its erosion by a cross (lumen with all four neighbours lumen)
+    found = cv2.findNonZero(cv2.subtract(padded, cv2.erode(padded, _CROSS))[1:-1, 1:-1])
+    if found is None:
+        return np.zeros((0, 2), np.float32)
+    edges = found.reshape(-1, 2).astype(np.float32)
+    edges += np.array([x0, y0], np.float32)
+    return edges
 
 
 def _fit(points: np.ndarray, wire_dir: tuple[float, float]):
@@ -104,18 +111,26 @@ def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_h
     box = (float(bx0), float(by0), float(bx1), float(by1))
     if len(spline) < 2:
         raise ValueError("fewer than two spline samples")
-    inside = (spline[:, 0] >= bx0) & (spline[:, 0] <= bx1) & (spline[:, 1] >= by0) & (spline[:, 1] <= by1)
-    start = int(np.argmin(np.hypot(*(spline - tip).T)))
-    if not inside[start]:
+    xs, ys = spline[:, 0].tolist(), spline[:, 1].tolist()
+    gaps = spline - tip
+    start = int(np.argmin(np.hypot(gaps[:, 0], gaps[:, 1])))
+
+    def inside(i: int) -> bool:
+        return box[0] <= xs[i] <= box[2] and box[1] <= ys[i] <= box[3]
+
+    if not inside(start):
         raise ValueError("the tip's spline sample is outside the tip box")
-    fwd = inside[start:]
-    end_fwd = start + (int(np.argmin(fwd)) - 1 if not fwd.all() else len(fwd) - 1)
-    back = inside[: start + 1][::-1]
-    end_back = start - (int(np.argmin(back)) - 1 if not back.all() else len(back) - 1)
+    # the run of samples inside the box through the tip sample, forwards and backwards
+    end_fwd = start
+    while end_fwd + 1 < len(xs) and inside(end_fwd + 1):
+        end_fwd += 1
+    end_back = start
+    while end_back > 0 and inside(end_back - 1):
+        end_back -= 1
     far = end_fwd if end_fwd - start >= start - end_back else end_back
     if far == start:
         raise ValueError("fewer than two spline samples inside the tip box; make the box larger")
-    wx, wy = (float(v) for v in spline[start] - spline[far])
+    wx, wy = xs[start] - xs[far], ys[start] - ys[far]
     norm = math.hypot(wx, wy)
     wire_dir = (wx / norm, wy / norm)
 
@@ -123,9 +138,8 @@ def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_h
     ix0, iy0 = max(math.ceil(bx0), 0), max(math.ceil(by0), 0)
     ix1, iy1 = min(math.floor(bx1) + 1, w), min(math.floor(by1) + 1, h)
     edges = _edge_pixels(m, ix0, iy0, ix1, iy1) if ix1 > ix0 and iy1 > iy0 else np.zeros((0, 2), np.float32)
-    rel_x = edges[:, 0] - np.float32(spline[start, 0])
-    rel_y = edges[:, 1] - np.float32(spline[start, 1])
-    cross = np.float32(wire_dir[0]) * rel_y - np.float32(wire_dir[1]) * rel_x
+    rel = edges - np.array([xs[start], ys[start]], np.float32)
+    cross = np.float32(wire_dir[0]) * rel[:, 1] - np.float32(wire_dir[1]) * rel[:, 0]
     left_dir, left_pt, left_angle = _fit(edges[cross < 0], wire_dir)
     right_dir, right_pt, right_angle = _fit(edges[cross > 0], wire_dir)
     if left_dir is None and right_dir is None:
