@@ -267,3 +267,17 @@ def test_chain_searches_the_input_frame_beyond_the_mask_when_asked():
     # only the DoG stage runs again when one of its parameters changes
     again = chain.run(img, params=params.replace({"dog.min_curvature_snr": 7.0}))
     assert "dog" not in again.cached and {"mask", "blobs", "filter"} <= again.cached
+
+
+def test_lumen_grown_into_the_bright_rim_reaches_a_void_there_not_the_wall():
+    img, _ = _lumen_beside_dark_wall()  # lumen x < 30, wall beyond
+    void, free = (27.5, 20.0), (12.0, 12.0)
+    img = _noisy(_disc_image(img.shape, [void, free], [80, 80], background=img))
+    short = np.zeros(img.shape, bool)
+    short[:, :26] = True  # a mask from edges stops 4 px short of the wall
+    kw = dict(KW, threshold=0.0, min_curvature_snr=6.0, mask=short, max_elongation=100.0)
+    assert _nearest(detect_dog(img, **kw).xy, void) > 2
+    grown = detect_dog(img, lumen_grow_px=4, lumen_grow_level=0.5, **kw)
+    assert len(grown) == 2 and _nearest(grown.xy, void) < 0.6 and _nearest(grown.xy, free) < 0.3
+    with pytest.raises(ValueError, match="lumen_grow_px"):
+        detect_dog(img, lumen_grow_px=-1, **kw)

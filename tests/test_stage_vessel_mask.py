@@ -167,3 +167,44 @@ def test_apply_mask_edge_fill_of_an_even_rim_is_the_lower_middle_mean():
     out = apply_mask(image, mask, outside="edge")
     assert np.all(out[~mask] == (101 + 104) // 2)  # np.median gives 102.5, rounded down
     assert np.all(apply_mask(image, np.zeros((6, 6), bool), outside="edge") == 0)
+
+
+def test_grow_into_bright_takes_the_rim_not_the_wall():
+    from utmr.pipeline.vessel_mask import grow_into_bright
+
+    image = np.full((20, 30), 20, np.uint8)
+    image[:, 5:20] = 200  # the lumen, x 5..19
+    image[:, 20] = 120  # its partial-volume rim
+    image[:, 21] = 40  # the dark wall
+    mask = np.zeros(image.shape, bool)
+    mask[:, 8:19] = True  # a fill stopped short of the rim on both sides
+    grown = grow_into_bright(mask, image, steps=3, level=0.5)
+    assert np.array_equal(grown.any(axis=0).nonzero()[0], np.arange(5, 21))
+    assert grown[:, 5:21].all()
+    one = grow_into_bright(mask, image, steps=1, level=0.5)
+    assert np.array_equal(one.any(axis=0).nonzero()[0], np.arange(7, 20))
+    strict = grow_into_bright(mask, image, steps=3, level=0.7)  # the rim (120 < 140) stays out
+    assert np.array_equal(strict.any(axis=0).nonzero()[0], np.arange(5, 20))
+    assert grow_into_bright(mask, image, steps=0, level=0.5) is not None
+    assert np.array_equal(grow_into_bright(mask, image, steps=0, level=0.5), mask)
+    with pytest.raises(ValueError, match="level"):
+        grow_into_bright(mask, image, steps=1, level=1.5)
+
+
+def test_closing_keeps_small_notches_not_a_wide_concavity():
+    # two legs joined at the top (an inverted V, like the bifurcation) with a 2 x 3 px notch,
+    # far enough from the frame's border for the closing not to reach it
+    shape = np.zeros((120, 120), np.uint8)
+    cv2.rectangle(shape, (30, 30), (78, 44), 1, -1)
+    cv2.rectangle(shape, (30, 30), (44, 84), 1, -1)
+    cv2.rectangle(shape, (64, 30), (78, 84), 1, -1)
+    shape[36:39, 30:32] = 0
+    contour = cv2.dilate(shape, np.ones((3, 3), np.uint8)) - shape  # the outline just outside
+    seed = (37.0, 60.0)
+    plain = flood_fill_mask(contour, seed, close_px=21)
+    assert plain[70, 54]  # the closing fills the gap between the legs
+    assert plain[37, 30]  # and the notch
+    limited = flood_fill_mask(contour, seed, close_px=21, close_max_area_px=30)
+    assert not limited[70, 54] and limited[37, 30]
+    assert not (limited & ~plain).any()
+    assert np.array_equal(flood_fill_mask(contour, seed, close_px=21, close_max_area_px=0), plain)

@@ -53,7 +53,7 @@ from utmr.pipeline.params import Params
 from utmr.pipeline.result import FrameResult, LazyImages, draw_candidates, draw_markers, spectrum_image
 from utmr.pipeline.schema import STAGE_NAMES
 from utmr.pipeline.slicing import gray_slice
-from utmr.pipeline.vessel_mask import apply_mask, auto_seed, flood_fill_mask
+from utmr.pipeline.vessel_mask import apply_mask, auto_seed, flood_fill_mask, grow_into_bright
 
 OFF = "switched off"
 UNKNOWN_RGB = (160, 160, 160)
@@ -249,7 +249,8 @@ class Chain:
             mask = flood_fill_mask(contour, seed, edge_map=edge_map, tolerance=s["tolerance"],
                                    connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
                                    min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"],
-                                   grow_px=s["grow_px"])
+                                   grow_px=s["grow_px"], close_max_area_px=s["close_max_area_px"])
+            mask = grow_into_bright(mask, outs["filter"].value[0], steps=s["bright_grow_px"], level=s["bright_level"])
         except ValueError as error:
             return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
         masked = apply_mask(target, mask, outside=s["outside"])
@@ -364,8 +365,10 @@ class Chain:
                                    min_snr=s["min_snr"], curvature_sigma_px=s["curvature_sigma_px"],
                                    min_curvature_snr=s["min_curvature_snr"], max_depth=s["max_depth"],
                                    search_margin_px=s["search_margin_px"],
-                                   refine=s["refine"],
-                                   roi=None if m.mask is None else markers.mask_bbox(m.mask, s["search_margin_px"]),
+                                   refine=s["refine"], lumen_grow_px=s["lumen_grow_px"],
+                                   lumen_grow_level=s["lumen_grow_level"],
+                                   roi=None if m.mask is None else markers.mask_bbox(
+                                       m.mask, s["search_margin_px"] + s["lumen_grow_px"]),
                                    mask=m.mask)
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))

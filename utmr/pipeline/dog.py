@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, refine_dark_centroid
+from utmr.pipeline.vessel_mask import grow_into_bright
 
 DOG_SOURCE = -2
 """``Candidates.source`` value of a candidate found by :func:`detect_dog`."""
@@ -65,6 +66,8 @@ def detect_dog(
     max_depth: float = 1.0,
     search_margin_px: int = 0,
     refine: str = "parabola",
+    lumen_grow_px: int = 0,
+    lumen_grow_level: float = 0.5,
 ) -> Candidates:
     """Dark spots as local maxima of ``blur_large - blur_small`` (Gaussian blurs of ``image``)
     or of the image's smaller principal curvature, kept when they pass the tests below.
@@ -77,8 +80,12 @@ def detect_dog(
     at a peak (from its 3 x 3 neighbourhood, as in Lowe's edge-response test): a spot has about
     1, a ridge along a dark line such as the rim of a wall much more, and is dropped.
     ``roi`` limits where centres may lie (the blurs see it grown by ``3 * sigma_large_px``);
-    ``mask`` (rows, cols) bool, when given, drops candidates whose nearest pixel is more than
-    ``search_margin_px`` (int px, >= 0) outside it (a margin reaches voids on the wall).
+    ``mask`` (rows, cols) bool, when given, is the lumen: first grown by up to
+    ``lumen_grow_px`` px into neighbours at least ``lumen_grow_level`` (0..1) times its median
+    gray level (:func:`~utmr.pipeline.vessel_mask.grow_into_bright`: the bright rim along the
+    wall a mask from edges leaves out, not the dark wall), it drops candidates whose nearest
+    pixel is more than ``search_margin_px`` (int px, >= 0) outside it (a margin reaches voids
+    on the wall) and is where noise and lumen level are measured.
 
     ``peak_map`` ("dog" or "curvature") is the map whose maxima are candidates; ``min_snr``
     the least DoG response and ``min_curvature_snr`` the least smaller curvature (image
@@ -114,11 +121,14 @@ def detect_dog(
         raise ValueError(f"search_margin_px must be at least 0, got {search_margin_px}")
     if refine not in REFINEMENTS:
         raise ValueError(f"refine must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
+    if int(lumen_grow_px) < 0:
+        raise ValueError(f"lumen_grow_px must be at least 0, got {lumen_grow_px}")
     m = None
     if mask is not None:
         m = np.asarray(mask, bool)
         if m.shape != img.shape:
             raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+        m = grow_into_bright(m, img, steps=int(lumen_grow_px), level=float(lumen_grow_level))
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Candidates.empty()

@@ -372,9 +372,18 @@ SCHEMA: tuple[Stage, ...] = (
                _p("close_px", "int", 0, 0, 31, 1, unit="px",
                  help="Close the filled region with a disc of this size (takes in marker voids "
                  "that touch the wall); 0 = off."),
+               _p("close_max_area_px", "int", 0, 0, 2000, 5, unit="px²", required=False,
+                 help="Of what the closing adds keep only the parts of at most this area (marker "
+                 "notches), not wide concavities such as the bifurcation's apex; 0 = keep all."),
                _p("grow_px", "int", 0, 0, 15, 1, unit="px", required=False,
                  help="Dilate the final mask by this many px (takes in voids touching the wall); "
                  "0 = off."),
+               _p("bright_grow_px", "int", 0, 0, 10, 1, unit="px", required=False,
+                 help="Then grow the mask by up to this many px into bright neighbours (the "
+                 "partial-volume rim along the wall the fill leaves out); 0 = off."),
+               _p("bright_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
+                 help="Bright means at least this fraction of the lumen's median gray level "
+                 "in the filtered image."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",
@@ -475,6 +484,12 @@ SCHEMA: tuple[Stage, ...] = (
                  required=False,
                  help="Largest fraction of the lumen level around it a void may remove; darker "
                  "spots are wall or background (1 = no test)."),
+               _p("lumen_grow_px", "int", 0, 0, 10, 1, unit="px", required=False,
+                 help="Grow the mask by up to this many px into bright neighbours before the "
+                 "search (the rim along the wall a mask from edges leaves out); 0 = off."),
+               _p("lumen_grow_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
+                 help="Bright means at least this fraction of the lumen's median gray level in "
+                 "the searched image."),
                _p("search_margin_px", "int", 0, 0, 20, 1, unit="px",
                  required=False,
                  help="Candidates may lie this far outside the mask (voids on the wall)."),

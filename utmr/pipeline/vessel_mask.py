@@ -78,6 +78,19 @@ def _grown_box(rect, margin: int, shape) -> tuple[int, int, int, int]:
     return max(0, x - margin), max(0, y - margin), min(cols, x + w + margin), min(rows, y + h + margin)
 
 
+def _closed_small(box: np.ndarray, size: int, max_area_px: int) -> np.ndarray:
+    """``box`` (0/1 uint8) closed with a ``size`` px ellipse, keeping of what the closing adds
+    only the 8-connected parts of at most ``max_area_px`` px (all of it if ``max_area_px`` < 1)."""
+    closed = _closed(box, size)
+    if max_area_px < 1:
+        return closed
+    added = closed & (1 - box)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(added, connectivity=8)
+    small = np.zeros(n, np.uint8)
+    small[1:] = stats[1:, cv2.CC_STAT_AREA] <= max_area_px
+    return box | small[labels]
+
+
 def _closed(box: np.ndarray, size: int) -> np.ndarray:
     """Closing of a 0/1 uint8 ``box`` with the ``size`` px ellipse, with OpenCV's default border
     (outside pixels never add to the dilation nor remove from the erosion): exactly
@@ -141,14 +154,16 @@ def _ellipse_pass(box: np.ndarray, rows, *, dilate: bool) -> np.ndarray:
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
                     connectivity: int = 4, close_px: int = 0, holes: bool = True, min_area_px: int = 1,
-                    max_area_fraction: float = 1.0, grow_px: int = 0) -> np.ndarray:
+                    max_area_fraction: float = 1.0, grow_px: int = 0, close_max_area_px: int = 0) -> np.ndarray:
     """The vessel mask (2-D bool) grown from ``seed_xy`` in a uint8 ``image``.
 
     ``edge_map``: ``image`` is a contour map (nonzero = contour) and the zero pixels connected
     to the seed are filled; else the pixels within ``tolerance`` gray levels of the seed's.
     ``connectivity`` is 4 or 8. ``close_px`` > 0 closes the filled region with an elliptic
     kernel of that size (px), which takes in notches where a marker void touches the wall;
-    ``holes`` then fills holes in the result; ``grow_px`` > 0 then dilates it with a disc of
+    ``close_max_area_px`` > 0 keeps only the parts the closing adds of at most that many px
+    (8-connected), so a notch is taken in but not a wide concavity of the lumen such as the
+    bifurcation's apex; ``holes`` then fills holes in the result; ``grow_px`` > 0 then dilates it with a disc of
     radius ``grow_px`` px (takes in the dark rim along the wall and the voids touching it; the
     area checks see the grown mask). Raises :class:`MaskError` (see the module
     docstring). The closing and the hole filling work on the fill's bounding box (grown by the
@@ -176,7 +191,7 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     x0, y0, x1, y1 = _grown_box(rect, closing + grow, (rows, cols))
     box = ff[1 + y0:1 + y1, 1 + x0:1 + x1]
     if closing:
-        box = _closed(box, closing)
+        box = _closed_small(box, closing, int(close_max_area_px))
     box = _filled(box) if holes else box.view(bool)
     if grow:
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
@@ -219,6 +234,36 @@ def auto_seed(image: np.ndarray, contour: np.ndarray | None = None, *, threshold
         raise MaskError("no bright pixel off the contour for an automatic seed "
                         f"(threshold {'Otsu' if threshold <= 0 else threshold})")
     return float(col), float(row)
+
+
+def grow_into_bright(mask: np.ndarray, image: np.ndarray, *, steps: int, level: float) -> np.ndarray:
+    """``mask`` (2-D bool) grown by up to ``steps`` px (4-connected steps) into the pixels of
+    ``image`` (same shape, any numeric type) at least ``level`` (0..1) times the median gray
+    level inside the mask:
+    the partial-volume rim along the wall, which a fill stopped by the edge pixels leaves out,
+    without the dark wall beyond. Returns a new bool array (``mask`` itself if ``steps`` < 1)."""
+    if not 0.0 <= level <= 1.0:
+        raise ValueError(f"grow level must lie in 0..1, got {level}")
+    m = np.asarray(mask, bool)
+    if steps < 1 or not m.any():
+        return m
+    x, y, w, h = cv2.boundingRect(m.view(np.uint8))
+    x0, y0, x1, y1 = _grown_box((x, y, w, h), int(steps), m.shape)
+    box = m[y0:y1, x0:x1].view(np.uint8)
+    img = np.asarray(image)
+    if img.shape != m.shape:
+        raise ValueError(f"image shape {img.shape} differs from mask shape {m.shape}")
+    median = _median(img, m.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
+    bright = (img[y0:y1, x0:x1] >= level * median).view(np.uint8)
+    grown = box.copy()
+    for _ in range(int(steps)):
+        wider = cv2.dilate(grown, _CROSS) & bright | grown
+        if np.array_equal(wider, grown):
+            break
+        grown = wider
+    out = m.copy()
+    out[y0:y1, x0:x1] = grown.view(bool)
+    return out
 
 
 OUTSIDE_FILLS = ("zero", "mean", "edge")
