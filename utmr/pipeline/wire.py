@@ -29,6 +29,7 @@ Tip choice (first rule that decides; ``Wire.tip_rule`` names it):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,14 @@ class Wire:
     tip_rule: str
     spline_xy: np.ndarray
     arc_length_px: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def _fractions(samples_per_gap: int) -> np.ndarray:
+    """``i / samples_per_gap`` for i = 0 .. samples_per_gap - 1 (cached, read-only)."""
+    fractions = np.arange(samples_per_gap) / samples_per_gap
+    fractions.setflags(write=False)
+    return fractions
 
 
 def _minimum_spanning_tree(dist: list[list[float]]) -> list[list[int]]:
@@ -195,7 +204,8 @@ def fit_wire(
                                   None if mask is None else np.shape(mask))
         if last:
             path = path[::-1]
-    ordered = pts[path]
+    order = np.array(path, int)
+    ordered = pts[order]
     m = len(ordered)
     gaps = ordered[1:] - ordered[:-1]
     u = np.empty(m)
@@ -206,7 +216,7 @@ def fit_wire(
     tck, _ = splprep(ordered.T, u=u, k=k, s=0)
     # parameters of the samples: samples_per_gap equal steps across each gap, then the end
     us = np.empty(samples_per_gap * (m - 1) + 1)
-    np.add(u[:-1, None], (u[1:] - u[:-1])[:, None] * (np.arange(samples_per_gap) / samples_per_gap),
+    np.add(u[:-1, None], (u[1:] - u[:-1])[:, None] * _fractions(int(samples_per_gap)),
            out=us[:-1].reshape(m - 1, samples_per_gap))
     us[-1] = 1.0
     spline = np.empty((len(us), 2))
@@ -217,7 +227,7 @@ def fit_wire(
     np.cumsum(np.hypot(steps[:, 0], steps[:, 1]), out=arc[1:])
     return Wire(
         markers_xy=ordered,
-        order=np.array(path, int),
+        order=order,
         tip_xy=ordered[0].copy(),
         tip_rule=rule,
         spline_xy=spline,
