@@ -48,6 +48,9 @@ NOISE_INSET_PX = 3
 MIN_NOISE_PIXELS = 50
 """Fewer interior pixels than this and the noise is measured over the whole search area."""
 
+NOISE_SAMPLES = 2000
+"""The noise is measured on about this many evenly spaced pixels at most."""
+
 
 def detect_dog(
     image: np.ndarray,
@@ -153,8 +156,6 @@ def detect_dog(
         peaks &= response >= min_snr * _noise(response, interior)
     if min_curvature_snr > 0:
         peaks &= curvature >= min_curvature_snr * curvature_noise
-    if max_depth < 1.0 and lumen is not None:
-        peaks &= small >= (1.0 - max_depth) * _lumen_level(crop, lumen, sigma_large_px)
     # only peaks whose pixel lies in the ROI (and near enough the mask)
     inner = np.zeros_like(peaks)
     inner[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0] = True
@@ -170,6 +171,9 @@ def detect_dog(
     flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]
     ys, xs = np.divmod(flat, response.shape[1])
     ys, xs = _spot_like(peak, ys, xs, float(max_elongation))
+    if max_depth < 1.0 and lumen is not None and ys.size:
+        deep_enough = small[ys, xs] >= (1.0 - max_depth) * _lumen_level_at(crop, lumen, ys, xs, sigma_large_px)
+        ys, xs = ys[deep_enough], xs[deep_enough]
     if ys.size == 0:
         return Candidates.empty()
     size = np.full(len(ys), 2.0 * np.sqrt(2.0) * float(sigma_small_px))
@@ -211,16 +215,27 @@ def _interior(lumen: np.ndarray | None, shape) -> np.ndarray | None:
 
 def _noise(values: np.ndarray, where: np.ndarray | None) -> float:
     """1.4826 x the median absolute deviation of ``values`` at ``where`` (everywhere if None),
-    at least 1e-6."""
+    from at most about :data:`NOISE_SAMPLES` evenly spaced pixels of them; at least 1e-6."""
     v = values[where] if where is not None else values.ravel()
+    v = v[::max(1, len(v) // NOISE_SAMPLES)]
     return max(1.4826 * float(np.median(np.abs(v - np.median(v)))), 1e-6)
 
 
-def _lumen_level(image: np.ndarray, lumen: np.ndarray, sigma_px: float) -> np.ndarray:
-    """The mean of ``image`` over the ``lumen`` pixels, Gaussian-weighted (``sigma_px``) around
-    each pixel (normalised convolution); 0 far from the lumen."""
-    weight = lumen.astype(np.float32)
-    return _blur(image * weight, sigma_px) / np.maximum(_blur(weight, sigma_px), 1e-3)
+def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np.ndarray,
+                    sigma_px: float) -> np.ndarray:
+    """At the pixels (ys, xs): the mean of ``image`` over the ``lumen`` pixels within
+    ``4 * sigma_px`` px, Gaussian-weighted (``sigma_px``; normalised convolution, edge pixels
+    replicated); 0 far from the lumen."""
+    radius = int(np.ceil(4.0 * sigma_px))
+    d = np.arange(-radius, radius + 1)
+    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    g = np.exp(-(dx * dx + dy * dy) / (2.0 * sigma_px * sigma_px))
+    g /= g.sum()
+    h, w = image.shape
+    rows = np.clip(ys[:, None] + dy, 0, h - 1)
+    cols = np.clip(xs[:, None] + dx, 0, w - 1)
+    weight = lumen[rows, cols] * g
+    return (image[rows, cols] * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-3)
 
 
 def _grown(lumen: np.ndarray, margin_px: int) -> np.ndarray:
