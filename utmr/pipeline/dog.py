@@ -48,6 +48,9 @@ NOISE_INSET_PX = 3
 MIN_NOISE_PIXELS = 50
 """Fewer interior pixels than this and the noise is measured over the whole search area."""
 
+VOID_REACH_PX = 4
+"""A candidate's void size is measured within this many px of it."""
+
 NOISE_SAMPLES = 2000
 """The noise is measured on about this many evenly spaced pixels at most."""
 
@@ -100,8 +103,9 @@ def detect_dog(
     along x and y of the peak map, or "centroid": the void's dark centroid
     (:func:`~utmr.pipeline.markers.refine_dark_centroid`, within the mask grown by the margin
     when a mask is given, so the dark wall beside a void does not pull its centre). The score is the DoG response relative to the surroundings' level
-    (``response / blur_large``, clipped to [0, 1]); the size is ``2 * sqrt(2) * sigma_small_px``
-    (the diameter of a disc the small blur matches), in px.
+    (``response / blur_large``, clipped to [0, 1]); the size (px) is the diameter of a disc as
+    large as the void: the pixels within 4 px darker than halfway between the surroundings'
+    level and the void's darkest pixel.
     """
     img = np.asarray(image)
     if img.ndim != 2:
@@ -176,7 +180,7 @@ def detect_dog(
         ys, xs = ys[deep_enough], xs[deep_enough]
     if ys.size == 0:
         return Candidates.empty()
-    size = np.full(len(ys), 2.0 * np.sqrt(2.0) * float(sigma_small_px))
+    size = _void_diameter_at(crop, large, ys, xs)
     if refine == "centroid":
         local, _ = refine_dark_centroid(crop, np.column_stack([xs, ys]).astype(np.float64), size, mask=lumen)
     else:
@@ -236,6 +240,22 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
     cols = np.clip(xs[:, None] + dx, 0, w - 1)
     weight = lumen[rows, cols] * g
     return (image[rows, cols] * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-3)
+
+
+def _void_diameter_at(image: np.ndarray, level: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """At the pixels (ys, xs): the diameter (px) of the disc as large as the void there, from
+    the pixels within :data:`VOID_REACH_PX` px darker than halfway between the surroundings'
+    ``level`` (the large blur) and the darkest pixel within 1.5 px; at least 1 px."""
+    d = np.arange(-VOID_REACH_PX, VOID_REACH_PX + 1)
+    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    r2 = dx * dx + dy * dy
+    reach, core = r2 <= VOID_REACH_PX * VOID_REACH_PX, r2 <= 2
+    h, w = image.shape
+    values = image[np.clip(ys[:, None] + dy, 0, h - 1), np.clip(xs[:, None] + dx, 0, w - 1)]
+    darkest = np.where(core, values, np.inf).min(axis=1)
+    half = 0.5 * (level[ys, xs] + darkest)
+    area = ((values < half[:, None]) & reach).sum(axis=1)
+    return np.maximum(2.0 * np.sqrt(area / np.pi), 1.0)
 
 
 def _grown(lumen: np.ndarray, margin_px: int) -> np.ndarray:
