@@ -233,3 +233,16 @@ def test_off_path_markers_kept_or_dropped():
     on_wire, _ = _matched(dropped.detected_xy, DOTS[:4], 1.0)
     assert on_wire.all()
     assert np.allclose(dropped.detected_xy, dropped.wire.markers_xy)
+
+
+def test_bright_rim_growth_moves_the_walls_not_the_candidates():
+    frame = tube_frame()
+    plain = Chain().run(frame)
+    grown = Chain(Params.defaults().replace({"mask.bright_grow_px": 2, "mask.bright_level": 0.4})).run(frame)
+    assert grown.mask.sum() > plain.mask.sum() and not (plain.mask & ~grown.mask).any()
+    # the rim: pixels at least 40 % of the lumen's median gray level in the filtered frame
+    assert np.array_equal(grown.blob_candidates.xy, plain.blob_candidates.xy)
+    assert np.array_equal(grown.detected_xy, plain.detected_xy)
+    reached = np.isfinite(plain.walls.distance_px) & np.isfinite(grown.walls.distance_px)
+    assert np.all(grown.walls.distance_px[reached] >= plain.walls.distance_px[reached])
+    assert np.mean(grown.walls.distance_px[reached] - plain.walls.distance_px[reached]) > 0.5

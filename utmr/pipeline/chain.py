@@ -6,11 +6,13 @@
 Data flow::
 
     input -> slicing -> filter -> edges -> morphology -> mask (flood fill from the seed)
+    (the fill grown into the bright rim is the vessel the wall distances and tip angle use;
+    candidates are searched in and near the fill itself)
     mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
         low-pass only over the mask's bounding box: outside it the masked image is constant)
-    second_pass -> templates (in the mask's bounding box), blobs (in the mask), dog (the
-        difference-of-Gaussians voids, in the mask grown by its margin, on the second pass or the
-        input frame; off by default)
+    second_pass -> templates (in the mask's bounding box, kept inside the vessel), blobs (in
+        the fill), dog (the difference-of-Gaussians voids, in the fill grown into the rim and by
+        its margin, on the second pass or the input frame; off by default)
     -> grouping -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
@@ -74,11 +76,17 @@ class _Out:
 
 @dataclass(frozen=True)
 class _MaskOut:
+    """The mask stage's output: ``mask`` the fill (where candidates are searched, and what the
+    ``masked`` image keeps), ``lumen`` the fill grown into the bright rim along the wall (the
+    vessel the wall distances and the tip angle measure; ``mask`` itself without growth),
+    ``bbox`` the fill's bounding box."""
+
     masked: np.ndarray
     mask: np.ndarray | None
     seed_xy: tuple[float, float] | None
     seed_source: str | None
     bbox: tuple[int, int, int, int] | None
+    lumen: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -250,11 +258,11 @@ class Chain:
                                    connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
                                    min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"],
                                    grow_px=s["grow_px"], close_max_area_px=s["close_max_area_px"])
-            mask = grow_into_bright(mask, outs["filter"].value[0], steps=s["bright_grow_px"], level=s["bright_level"])
+            lumen = grow_into_bright(mask, outs["filter"].value[0], steps=s["bright_grow_px"], level=s["bright_level"])
         except ValueError as error:
             return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
         masked = apply_mask(target, mask, outside=s["outside"])
-        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask)))
+        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask), lumen))
 
     @staticmethod
     def _second_pass(p: Params, m: _MaskOut) -> _Out:
@@ -328,7 +336,7 @@ class Chain:
             found = markers.match_templates(image, images, threshold=p["templates"]["threshold"], roi=roi)
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))
-        return _Out(self._keep_inside(found, m.mask), "; ".join(problems) or None)
+        return _Out(self._keep_inside(found, m.lumen), "; ".join(problems) or None)
 
     @staticmethod
     def _blobs(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
@@ -397,7 +405,7 @@ class Chain:
                                   max_gap_px=grouping.distance_mm_to_px(s["max_gap_mm"], spacing))
         size = None if found.size_px is None else found.size_px[selected]
         try:
-            fitted = wire.fit_wire(found.xy[selected], mask=outs["mask"].value.mask,
+            fitted = wire.fit_wire(found.xy[selected], mask=outs["mask"].value.lumen,
                                    marker_score=found.score[selected], marker_size=size,
                                    samples_per_gap=s["samples_per_gap"], degree=s["degree"])
         except ValueError as error:
@@ -413,7 +421,7 @@ class Chain:
     def _walls(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
         if not p.enabled("walls"):
             return _Out(None, OFF)
-        mask, fitted = outs["mask"].value.mask, outs["wire"].value.fitted
+        mask, fitted = outs["mask"].value.lumen, outs["wire"].value.fitted
         if mask is None:
             return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
@@ -431,7 +439,7 @@ class Chain:
     def _tip(p: Params, outs: dict[str, _Out]) -> _Out:
         if not p.enabled("tip"):
             return _Out(None, OFF)
-        mask, fitted = outs["mask"].value.mask, outs["wire"].value.fitted
+        mask, fitted = outs["mask"].value.lumen, outs["wire"].value.fitted
         if mask is None:
             return _Out(None, _needs("mask", "the vessel mask"))
         if fitted is None:
@@ -498,7 +506,7 @@ class Chain:
             "filtered": lambda: filtered,
             "edges": lambda: outs["edges"].value,
             "morphology": lambda: outs["morphology"].value,
-            "mask": lambda: None if m.mask is None else m.mask.view(np.uint8) * np.uint8(255),
+            "mask": lambda: None if m.lumen is None else m.lumen.view(np.uint8) * np.uint8(255),
             "masked": lambda: m.masked,
             "second_pass": lambda: outs["second_pass"].value,
             "candidates": lambda: draw_candidates(image, markers.Candidates.concat(template_c, blob_c)),
@@ -508,7 +516,7 @@ class Chain:
         reasons = {name: outs[name].reason for name in STAGE_NAMES if outs[name].reason}
         return FrameResult(
             frame_index=frame_index, params=p, spacing_mm=spacing, images=images,
-            seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.mask, bbox=m.bbox,
+            seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.lumen, bbox=m.bbox,
             template_candidates=template_c, blob_candidates=blob_c, markers=found, wire_markers=selected,
             wire=fitted,
             walls=None if wall_out is None else wall_out.walls,

@@ -127,8 +127,9 @@ class FrameResult:
     ``candidates``, ``markers`` and ``overlay`` are RGB pictures.
 
     ``seed_xy`` is the flood-fill seed used and ``seed_source`` where it came from
-    (``"argument"``, ``"preset"`` or ``"auto"``); ``mask`` the vessel mask (bool) or ``None``;
-    ``bbox`` the mask's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
+    (``"argument"``, ``"preset"`` or ``"auto"``); ``mask`` the vessel mask (bool; the fill grown
+    into the bright rim along the wall when ``mask.bright_grow_px`` says so) or ``None``;
+    ``bbox`` the fill's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
     candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
     ``template_candidates`` and ``blob_candidates`` are both kept; ``candidates`` is the two
     together. ``markers`` are all grouped markers; ``wire_markers`` the indices of those the

@@ -379,8 +379,10 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Dilate the final mask by this many px (takes in voids touching the wall); "
                  "0 = off."),
                _p("bright_grow_px", "int", 0, 0, 10, 1, unit="px", required=False,
-                 help="Then grow the mask by up to this many px into bright neighbours (the "
-                 "partial-volume rim along the wall the fill leaves out); 0 = off."),
+                 help="Then grow the vessel mask by up to this many px into bright neighbours "
+                 "(the partial-volume rim along the wall the fill leaves out) for the wall "
+                 "distances and the tip angle; candidates are still searched in the fill, and "
+                 "the masked image keeps it; 0 = off."),
                _p("bright_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
                  help="Bright means at least this fraction of the lumen's median gray level "
                  "in the filtered image."),
