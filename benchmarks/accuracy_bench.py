@@ -5,7 +5,9 @@ with the preset (default ``data/presets/phantom.json``), detections are matched 
 the truth within the cutoff (5 mm) by :func:`utmr.compare.scoring.score_run`, and the table
 gives recall, precision, F1, the mean localisation error of the matched pairs (mm), the false
 detections and how many of them lie within 2 mm of one of the phantom's static artefacts' dark
-voids (``artefact_reach_mm`` in the truth file).
+voids (``artefact_reach_mm`` in the truth file), the mean absolute error of the chain's wall
+distance at the truth's markers (mm, against the truth's exact ``wall_distance_mm``) and the
+fraction of the frames showing the tip marker whose chain tip lies within 5 mm of it.
 With several seeds, the last rows give the median over seeds per scenario.
 
 ``--overlays K`` writes, per scenario and seed, the K frames with the most errors to
@@ -73,6 +75,31 @@ def on_artefacts(score, detections, truth) -> int:
             near = _distances_mm(wrong, artefacts_xy, truth.pixel_spacing_mm) <= reach + ARTEFACT_NEAR_MM
             count += int(near.any(axis=1).sum())
     return count
+
+
+def wall_and_tip(truth, detections) -> tuple[float, float]:
+    """The mean absolute error (mm) of the chain's wall distance at the truth's visible markers
+    (the spline sample nearest each marker within 1 px; markers whose sample reached no wall
+    are left out), and the fraction of the frames that show the tip marker in which the
+    chain's tip lies within :data:`CUTOFF_MM` of it."""
+    sy, sx = truth.pixel_spacing_mm
+    errors, right, shown = [], 0, 0
+    for t, d in zip(truth.frames, detections.frames):
+        spline = np.asarray(d.extra.get("spline") or [], float).reshape(-1, 2)
+        walls = np.array([np.nan if v is None else v for v in d.extra.get("wall_distance_mm") or []], float)
+        if len(t.points) and len(spline) and len(walls) == len(spline):
+            gaps = _distances_mm(t.points, spline, (1.0, 1.0))
+            nearest = gaps.argmin(axis=1)
+            close = gaps[np.arange(len(t.points)), nearest] <= 1.0
+            measured = walls[nearest[close]]
+            truth_mm = np.asarray(t.extra["wall_distance_mm"], float)[close]
+            errors.extend(np.abs(measured - truth_mm)[np.isfinite(measured)])
+        if len(t.points) and t.extra["marker_index"][0] == 0:
+            shown += 1
+            tip = d.extra.get("tip")
+            right += tip is not None and float(np.hypot((tip[0] - t.points[0][0]) * sx,
+                                                        (tip[1] - t.points[0][1]) * sy)) <= CUTOFF_MM
+    return (float(np.mean(errors)) if errors else float("nan")), (right / shown if shown else float("nan"))
 
 
 def _save_png(path: Path, rgb: np.ndarray) -> None:
@@ -160,7 +187,7 @@ def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overl
     params = load_preset(preset)
     print(f"accuracy: {preset.name}, one-to-one matching within {CUTOFF_MM:g} mm")
     print(f"{'scenario':<15}{'seed':>5}{'frames':>7}{'truth':>7}{'found':>7}{'recall':>8}{'precision':>10}"
-          f"{'F1':>7}{'mean err mm':>12}{'FP':>5}{'FP on artefacts':>16}")
+          f"{'F1':>7}{'mean err mm':>12}{'FP':>5}{'FP on artefacts':>16}{'wall err mm':>12}{'tip right':>10}")
     table: dict[str, list[tuple[float, float, float, float]]] = {}
     for scenario in SCENARIOS:
         for seed in seeds:
@@ -170,8 +197,10 @@ def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overl
             score = score_run(truth, detections, cutoff_mm=CUTOFF_MM)
             t = score.totals
             near = on_artefacts(score, detections, truth)
+            wall_mm, tip_right = wall_and_tip(truth, detections)
             print(f"{scenario:<15}{seed:>5}{t.n_frames:>7}{t.n_truth:>7}{t.n_detections:>7}{t.recall:>8.3f}"
-                  f"{t.precision:>10.3f}{t.f1:>7.3f}{score.error.mean_mm:>12.3f}{t.n_incorrect:>5}{near:>16}")
+                  f"{t.precision:>10.3f}{t.f1:>7.3f}{score.error.mean_mm:>12.3f}{t.n_incorrect:>5}{near:>16}"
+                  f"{wall_mm:>12.2f}{tip_right:>10.2f}")
             table.setdefault(scenario, []).append((t.recall, t.precision, t.f1, score.error.mean_mm))
             if overlays > 0:
                 out_dir.mkdir(parents=True, exist_ok=True)
