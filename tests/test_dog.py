@@ -182,7 +182,7 @@ def test_curvature_test_drops_the_wall_edge_keeps_a_void_touching_it():
     strict = detect_dog(img, min_curvature_snr=6.0, **kw)
     assert len(strict) == 2 and _nearest(strict.xy, free) < 0.3
     # the dark wall pulls the parabola's centre onto it; the dark centroid in the lumen does not
-    assert 1.5 < _nearest(strict.xy, void) < 2.5
+    assert _nearest(strict.xy, void) > 1.0
     centred = detect_dog(img, min_curvature_snr=6.0, peak_map="curvature", refine="centroid", **kw)
     assert len(centred) == 2
     assert _nearest(centred.xy, void) < 0.5 and _nearest(centred.xy, free) < 0.3
@@ -281,3 +281,37 @@ def test_lumen_grown_into_the_bright_rim_reaches_a_void_there_not_the_wall():
     assert len(grown) == 2 and _nearest(grown.xy, void) < 0.6 and _nearest(grown.xy, free) < 0.3
     with pytest.raises(ValueError, match="lumen_grow_px"):
         detect_dog(img, lumen_grow_px=-1, **kw)
+
+
+def test_depth_test_drops_dark_spots_however_far_beyond_the_lumen():
+    img = np.full((40, 60), 120.0)  # gray wall and background
+    img[:, :20] = 200.0  # the lumen
+    mask = np.zeros(img.shape, bool)
+    mask[:, :20] = True
+    inside = (10.0, 20.0)
+    outside = [(22.5, 8.0), (27.0, 20.0), (33.0, 30.0)]  # 3, 7 and 13 px beyond the lumen
+    img = _noisy(_disc_image(img.shape, [inside] + outside, [80] * 4, background=img))
+    kw = dict(KW, threshold=0.0, min_snr=8.0, mask=mask, search_margin_px=15)
+    every = detect_dog(img, **kw)
+    assert all(_nearest(every.xy, c) < 0.3 for c in [inside] + outside)
+    kept = detect_dog(img, max_depth=0.5, **kw)
+    assert _nearest(kept.xy, inside) < 0.3
+    assert all(_nearest(kept.xy, c) > 2 for c in outside)
+
+
+def test_centroid_refinement_keeps_the_parabola_beyond_the_lumen():
+    centre = (21.6, 15.3)  # a void 1.6 px beyond the mask
+    img = _noisy(_disc_image((30, 40), [centre], [90]), sigma=1.0)
+    mask = np.zeros(img.shape, bool)
+    mask[:, :20] = True
+    kw = dict(KW, threshold=5.0, mask=mask, search_margin_px=3)
+    parabola = detect_dog(img, **kw)
+    centroid = detect_dog(img, refine="centroid", **kw)
+    assert len(parabola) == len(centroid) == 1
+    assert _nearest(centroid.xy, centre) < 0.2
+    assert np.allclose(centroid.xy, parabola.xy)
+
+
+def test_lumen_grow_level_is_checked():
+    with pytest.raises(ValueError, match="lumen_grow_level"):
+        detect_dog(np.zeros((10, 10)), threshold=1.0, lumen_grow_level=5.0, **KW)

@@ -185,10 +185,11 @@ def test_grow_into_bright_takes_the_rim_not_the_wall():
     assert np.array_equal(one.any(axis=0).nonzero()[0], np.arange(7, 20))
     strict = grow_into_bright(mask, image, steps=3, level=0.7)  # the rim (120 < 140) stays out
     assert np.array_equal(strict.any(axis=0).nonzero()[0], np.arange(5, 20))
-    assert grow_into_bright(mask, image, steps=0, level=0.5) is not None
     assert np.array_equal(grow_into_bright(mask, image, steps=0, level=0.5), mask)
     with pytest.raises(ValueError, match="level"):
         grow_into_bright(mask, image, steps=1, level=1.5)
+    with pytest.raises(ValueError, match="shape"):
+        grow_into_bright(mask[:5], image, steps=0, level=0.5)
 
 
 def test_closing_keeps_small_notches_not_a_wide_concavity():

@@ -11,8 +11,8 @@ Data flow::
     mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
         low-pass only over the mask's bounding box: outside it the masked image is constant)
     second_pass -> templates (in the mask's bounding box, kept inside the vessel), blobs (in
-        the fill), dog (the difference-of-Gaussians voids, in the fill grown into the rim and by
-        its margin, on the second pass or the input frame; off by default)
+        the fill), dog (the difference-of-Gaussians voids, on the second pass or the input
+        frame, in the fill grown by the stage's own rim growth and margin; off by default)
     -> grouping -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
@@ -190,9 +190,9 @@ class Chain:
              lambda: self._match(p, outs["second_pass"].value, outs["mask"].value, template_state))
         step("blobs", ("second_pass", "mask"), None,
              lambda: self._blobs(p, outs["second_pass"].value, outs["mask"].value))
-        step("dog", ("input", "second_pass", "mask"), None,
-             lambda: self._dog(p, image if p["dog"]["image"] == "input" else outs["second_pass"].value,
-                               outs["mask"].value))
+        dog_image = "input" if p["dog"]["image"] == "input" else "second_pass"
+        step("dog", (dog_image, "mask"), None,
+             lambda: self._dog(p, outs[dog_image].value, outs["mask"].value))
         step("grouping", ("templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
         step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))

@@ -10,7 +10,7 @@ noise. Three optional tests tell voids apart, each off at its default:
 
 * noise units: the DoG response and the curvature are divided by their robust spread
   (1.4826 x the median absolute deviation) over the lumen's interior (the mask shrunk by 3 px;
-  the whole search area without a mask), so thresholds read as signal-to-noise ratios whatever
+  the whole search area without a mask or when that interior is under 50 px), so thresholds read as signal-to-noise ratios whatever
   the scan's window and noise;
 * curvature: the smaller principal curvature of the image blurred by ``curvature_sigma_px``
   (the Hessian's smaller eigenvalue, positive at a dark spot). A spot curves upward in every
@@ -51,6 +51,10 @@ MIN_NOISE_PIXELS = 50
 VOID_REACH_PX = 4
 """A candidate's void size is measured within this many px of it."""
 
+MIN_LUMEN_WEIGHT = 0.05
+"""A spot whose Gaussian window holds less lumen than this fraction has no lumen level (it fails
+the depth test)."""
+
 NOISE_SAMPLES = 2000
 """The noise is measured on about this many evenly spaced pixels at most."""
 
@@ -85,7 +89,8 @@ def detect_dog(
     ``max_elongation`` (>= 1) is the largest ratio of the peak map's two principal curvatures
     at a peak (from its 3 x 3 neighbourhood, as in Lowe's edge-response test): a spot has about
     1, a ridge along a dark line such as the rim of a wall much more, and is dropped.
-    ``roi`` limits where centres may lie (the blurs see it grown by ``3 * sigma_large_px``);
+    ``roi`` limits where centres may lie (the blurs see it grown by three of the largest
+    sigma, and by the margin and growth below);
     ``mask`` (rows, cols) bool, when given, is the lumen: first grown by up to
     ``lumen_grow_px`` px into neighbours at least ``lumen_grow_level`` (0..1) times its median
     gray level (:func:`~utmr.pipeline.vessel_mask.grow_into_bright`: the bright rim along the
@@ -96,14 +101,17 @@ def detect_dog(
     ``peak_map`` ("dog" or "curvature") is the map whose maxima are candidates; ``min_snr``
     the least DoG response and ``min_curvature_snr`` the least smaller curvature (image
     blurred by ``curvature_sigma_px``), both in noise units (see the module docstring; 0 = no
-    test); ``max_depth`` (0..1, 1 = no test) the largest fraction of the lumen level a void
-    may remove, measured on the small blur.
+    test); ``max_depth`` (0..1, 1 = no test; needs a mask) the largest fraction of the lumen
+    level a void may remove, measured on the small blur (a spot with hardly any lumen within
+    ``4 * sigma_large_px`` fails it).
 
     ``refine`` places centres to sub-pixel: "parabola" through each peak and its neighbours
     along x and y of the peak map, or "centroid": the void's dark centroid
-    (:func:`~utmr.pipeline.markers.refine_dark_centroid`, within the mask grown by the margin
-    when a mask is given, so the dark wall beside a void does not pull its centre). The score is the DoG response relative to the surroundings' level
-    (``response / blur_large``, clipped to [0, 1]); the size (px) is the diameter of a disc as
+    (:func:`~utmr.pipeline.markers.refine_dark_centroid`, within the lumen when a mask is
+    given, so the dark wall beside a void does not pull its centre; a candidate with no lumen
+    darkness around it keeps the parabola's centre). The score
+    is the DoG response relative to the surroundings' level (``response / blur_large``,
+    clipped to [0, 1]); the size (px) is the diameter of a disc as
     large as the void: the pixels within 4 px darker than halfway between the surroundings'
     level and the void's darkest pixel.
     """
@@ -130,6 +138,8 @@ def detect_dog(
         raise ValueError(f"refine must be one of {', '.join(REFINEMENTS)}, got {refine!r}")
     if int(lumen_grow_px) < 0:
         raise ValueError(f"lumen_grow_px must be at least 0, got {lumen_grow_px}")
+    if not 0.0 <= lumen_grow_level <= 1.0:
+        raise ValueError(f"lumen_grow_level must lie in 0..1, got {lumen_grow_level}")
     m = None
     if mask is not None:
         m = np.asarray(mask, bool)
@@ -151,7 +161,7 @@ def detect_dog(
     if peak_map == "curvature" or min_curvature_snr > 0:
         curvature = smaller_curvature(crop, curvature_sigma_px)
     noisy = min_snr > 0 or min_curvature_snr > 0 or peak_map == "curvature"
-    interior = _interior(lumen, response.shape) if noisy else None
+    interior = _interior(lumen) if noisy else None
     curvature_noise = None if curvature is None else _noise(curvature, interior)
     peak = response if peak_map == "dog" else curvature / curvature_noise
     side = 2 * int(min_separation_px) + 1
@@ -181,11 +191,13 @@ def detect_dog(
     if ys.size == 0:
         return Candidates.empty()
     size = _void_diameter_at(crop, large, ys, xs)
+    dx, dy = _parabolic_offsets(peak, ys, xs)
+    local = np.column_stack([xs + dx, ys + dy])
     if refine == "centroid":
-        local, _ = refine_dark_centroid(crop, np.column_stack([xs, ys]).astype(np.float64), size, mask=lumen)
-    else:
-        dx, dy = _parabolic_offsets(peak, ys, xs)
-        local = np.column_stack([xs + dx, ys + dy])
+        start = np.column_stack([xs, ys]).astype(np.float64)
+        centred, _ = refine_dark_centroid(crop, start, size, mask=lumen)
+        moved = np.any(centred != start, axis=1)
+        local[moved] = centred[moved]
     xy = (local + np.array([cx0, cy0])).astype(np.float64)
     value = response[ys, xs].astype(np.float64)
     score = np.clip(value / np.maximum(large[ys, xs].astype(np.float64), 1.0), 0.0, 1.0)
@@ -198,7 +210,7 @@ def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
 
 def smaller_curvature(image: np.ndarray, sigma_px: float) -> np.ndarray:
     """The smaller eigenvalue of the Hessian of ``image`` (float32) blurred by ``sigma_px``
-    (3 x 3 Sobel second derivatives; gray levels per px², 8 times the finite differences):
+    (3 x 3 Sobel second derivatives; gray levels per px², 4 times the finite differences):
     positive where the image curves upward in every direction (a dark spot), near zero along an
     edge or a line."""
     blurred = _blur(np.asarray(image, np.float32), sigma_px)
@@ -208,7 +220,7 @@ def smaller_curvature(image: np.ndarray, sigma_px: float) -> np.ndarray:
     return 0.5 * (dxx + dyy - np.sqrt((dxx - dyy) ** 2 + 4.0 * dxy * dxy))
 
 
-def _interior(lumen: np.ndarray | None, shape) -> np.ndarray | None:
+def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
     """The lumen shrunk by :data:`NOISE_INSET_PX` (None: too small, or no lumen given)."""
     if lumen is None:
         return None
@@ -229,7 +241,8 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
                     sigma_px: float) -> np.ndarray:
     """At the pixels (ys, xs): the mean of ``image`` over the ``lumen`` pixels within
     ``4 * sigma_px`` px, Gaussian-weighted (``sigma_px``; normalised convolution, edge pixels
-    replicated); 0 far from the lumen."""
+    replicated); infinite where the lumen holds less than :data:`MIN_LUMEN_WEIGHT` of the
+    window's weight."""
     radius = int(np.ceil(4.0 * sigma_px))
     d = np.arange(-radius, radius + 1)
     dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
@@ -239,7 +252,9 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
     rows = np.clip(ys[:, None] + dy, 0, h - 1)
     cols = np.clip(xs[:, None] + dx, 0, w - 1)
     weight = lumen[rows, cols] * g
-    return (image[rows, cols] * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1e-3)
+    total = weight.sum(axis=1)
+    return np.where(total >= MIN_LUMEN_WEIGHT, (image[rows, cols] * weight).sum(axis=1) / np.maximum(total, 1e-12),
+                    np.inf)
 
 
 def _void_diameter_at(image: np.ndarray, level: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:

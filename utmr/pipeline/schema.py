@@ -385,7 +385,7 @@ SCHEMA: tuple[Stage, ...] = (
                  "the masked image keeps it; 0 = off."),
                _p("bright_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
                  help="Bright means at least this fraction of the lumen's median gray level "
-                 "in the filtered image."),
+                 "in the filtered image (its input when the filter is off)."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",
@@ -458,7 +458,8 @@ SCHEMA: tuple[Stage, ...] = (
                _p("threshold", "float", 6.0, 0.0, 255.0, 0.5, unit="gray levels",
                  help="Least DoG response (how much darker than its surroundings) of a candidate."),
                _p("min_separation_px", "int", 2, 1, 20, 1, unit="px",
-                 help="A candidate is the largest response within this many px along x and y."),
+                 help="A candidate is the largest value of the peak map within this many px "
+                 "along x and y."),
                _p("max_elongation", "float", 10.0, 1.0, 100.0, 0.5,
                  help="Largest ratio of the peak map's principal curvatures at a candidate "
                  "(1 = round spot; larger lets ridges along dark lines, such as a wall's rim, "
@@ -487,8 +488,9 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Largest fraction of the lumen level around it a void may remove; darker "
                  "spots are wall or background (1 = no test)."),
                _p("lumen_grow_px", "int", 0, 0, 10, 1, unit="px", required=False,
-                 help="Grow the mask by up to this many px into bright neighbours before the "
-                 "search (the rim along the wall a mask from edges leaves out); 0 = off."),
+                 help="Grow the fill by up to this many px into bright neighbours before the "
+                 "search (the rim along the wall a mask from edges leaves out), measured on the "
+                 "searched image: meant for image = input; 0 = off."),
                _p("lumen_grow_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
                  help="Bright means at least this fraction of the lumen's median gray level in "
                  "the searched image."),

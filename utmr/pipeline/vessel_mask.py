@@ -161,8 +161,8 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     to the seed are filled; else the pixels within ``tolerance`` gray levels of the seed's.
     ``connectivity`` is 4 or 8. ``close_px`` > 0 closes the filled region with an elliptic
     kernel of that size (px), which takes in notches where a marker void touches the wall;
-    ``close_max_area_px`` > 0 keeps only the parts the closing adds of at most that many px
-    (8-connected), so a notch is taken in but not a wide concavity of the lumen such as the
+    ``close_max_area_px`` > 0 keeps only the parts the closing adds of at most that area (px²,
+    8-connected parts), so a notch is taken in but not a wide concavity of the lumen such as the
     bifurcation's apex; ``holes`` then fills holes in the result; ``grow_px`` > 0 then dilates it with a disc of
     radius ``grow_px`` px (takes in the dark rim along the wall and the voids touching it; the
     area checks see the grown mask). Raises :class:`MaskError` (see the module
@@ -245,14 +245,14 @@ def grow_into_bright(mask: np.ndarray, image: np.ndarray, *, steps: int, level: 
     if not 0.0 <= level <= 1.0:
         raise ValueError(f"grow level must lie in 0..1, got {level}")
     m = np.asarray(mask, bool)
+    img = np.asarray(image)
+    if img.shape != m.shape:
+        raise ValueError(f"image shape {img.shape} differs from mask shape {m.shape}")
     if steps < 1 or not m.any():
         return m
     x, y, w, h = cv2.boundingRect(m.view(np.uint8))
     x0, y0, x1, y1 = _grown_box((x, y, w, h), int(steps), m.shape)
     box = m[y0:y1, x0:x1].view(np.uint8)
-    img = np.asarray(image)
-    if img.shape != m.shape:
-        raise ValueError(f"image shape {img.shape} differs from mask shape {m.shape}")
     median = _median(img, m.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
     bright = (img[y0:y1, x0:x1] >= level * median).view(np.uint8)
     grown = box.copy()
