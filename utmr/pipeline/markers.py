@@ -344,7 +344,7 @@ def _level_range(min_threshold: float, max_threshold: float, step: float, lo: fl
     values lie in ``lo .. hi`` (a threshold below ``lo`` makes it all white, one at or above
     ``hi`` all black: no blob either way). Returns the (min, max) thresholds to give the
     detector, or None if no threshold is left."""
-    count = int(np.ceil((float(max_threshold) - float(min_threshold)) / float(step))) + 1
+    count = max(int(np.ceil((float(max_threshold) - float(min_threshold)) / float(step))), 0) + 1
     ladder = np.add.accumulate(np.r_[float(min_threshold), np.full(count, float(step))])
     ladder = ladder[ladder < max_threshold]
     levels = ladder[(ladder >= lo) & (ladder < hi)]
