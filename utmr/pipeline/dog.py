@@ -231,9 +231,11 @@ def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
 
 def _noise(values: np.ndarray, where: np.ndarray | None) -> float:
     """1.4826 x the median absolute deviation of ``values`` at ``where`` (everywhere if None),
-    from at most about :data:`NOISE_SAMPLES` evenly spaced pixels of them; at least 1e-6."""
-    v = values[where] if where is not None else values.ravel()
-    v = v[::max(1, len(v) // NOISE_SAMPLES)]
+    from every k-th pixel (k such that about :data:`NOISE_SAMPLES` of them are used); at least
+    1e-6."""
+    n = values.size if where is None else int(np.count_nonzero(where))
+    stride = max(1, n // NOISE_SAMPLES)
+    v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
     return max(1.4826 * float(np.median(np.abs(v - np.median(v)))), 1e-6)
 
 

@@ -255,12 +255,9 @@ def grow_into_bright(mask: np.ndarray, image: np.ndarray, *, steps: int, level: 
     box = m[y0:y1, x0:x1].view(np.uint8)
     median = _median(img, m.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
     bright = (img[y0:y1, x0:x1] >= level * median).view(np.uint8)
-    grown = box.copy()
+    grown = box
     for _ in range(int(steps)):
-        wider = cv2.dilate(grown, _CROSS) & bright | grown
-        if np.array_equal(wider, grown):
-            break
-        grown = wider
+        grown = cv2.dilate(grown, _CROSS) & bright | grown
     out = m.copy()
     out[y0:y1, x0:x1] = grown.view(bool)
     return out
