@@ -90,8 +90,7 @@ def detect_dog(
     at a peak (from its 3 x 3 neighbourhood, as in Lowe's edge-response test): a spot has about
     1, a ridge along a dark line such as the rim of a wall much more, and is dropped.
     ``roi`` limits where centres may lie (the blurs see it grown by three of the largest
-    sigma, and by the margin and growth below);
-    ``mask`` (rows, cols) bool, when given, is the lumen: first grown by up to
+    sigma and by the margin below); ``mask`` (rows, cols) bool, when given, is the lumen: first grown by up to
     ``lumen_grow_px`` px into neighbours at least ``lumen_grow_level`` (0..1) times its median
     gray level (:func:`~utmr.pipeline.vessel_mask.grow_into_bright`: the bright rim along the
     wall a mask from edges leaves out, not the dark wall), it drops candidates whose nearest
@@ -109,11 +108,10 @@ def detect_dog(
     along x and y of the peak map, or "centroid": the void's dark centroid
     (:func:`~utmr.pipeline.markers.refine_dark_centroid`, within the lumen when a mask is
     given, so the dark wall beside a void does not pull its centre; a candidate with no lumen
-    darkness around it keeps the parabola's centre). The score
-    is the DoG response relative to the surroundings' level (``response / blur_large``,
-    clipped to [0, 1]); the size (px) is the diameter of a disc as
-    large as the void: the pixels within 4 px darker than halfway between the surroundings'
-    level and the void's darkest pixel.
+    darkness around it keeps the parabola's centre). The score is the DoG response relative to
+    the surroundings' level (``response / blur_large``, clipped to [0, 1]); the size (px) is the
+    diameter of a disc as large as the void: the pixels within 4 px darker than halfway between
+    the surroundings' level and the void's darkest pixel.
     """
     img = np.asarray(image)
     if img.ndim != 2:
