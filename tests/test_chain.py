@@ -246,3 +246,23 @@ def test_bright_rim_growth_moves_the_walls_not_the_candidates():
     reached = np.isfinite(plain.walls.distance_px) & np.isfinite(grown.walls.distance_px)
     assert np.all(grown.walls.distance_px[reached] >= plain.walls.distance_px[reached])
     assert np.mean(grown.walls.distance_px[reached] - plain.walls.distance_px[reached]) > 0.5
+
+
+def test_candidates_image_colours_each_source():
+    from utmr.pipeline.dog import DOG_SOURCE
+    from utmr.pipeline.markers import BLOB_SOURCE, Candidates
+    from utmr.pipeline.result import BLOB_COLOR, DOG_COLOR, TEMPLATE_COLORS, draw_candidates
+
+    image = np.zeros((40, 60), np.uint8)
+    centres = np.array([[10.0, 20.0], [30.0, 20.0], [50.0, 20.0]])
+    cands = Candidates(xy=centres, score=np.ones(3), source=np.array([BLOB_SOURCE, DOG_SOURCE, 2]),
+                       size_px=np.full(3, 8.0))
+    assert len({DOG_COLOR, BLOB_COLOR, *TEMPLATE_COLORS}) == 6
+    rgb = draw_candidates(image, cands).astype(int)
+    for (x, y), colour in zip(centres.astype(int), (BLOB_COLOR, DOG_COLOR, TEMPLATE_COLORS[2])):
+        window = rgb[y - 6:y + 7, x - 6:x + 7].reshape(-1, 3)
+        lit = window[window.max(axis=1) >= 128]
+        assert len(lit) > 10
+        # anti-aliased circle on black: every well-lit pixel is a shade of the source's colour
+        shade = lit / lit.max(axis=1, keepdims=True)
+        assert np.allclose(shade, np.array(colour) / max(colour), atol=0.06)

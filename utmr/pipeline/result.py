@@ -21,6 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from utmr.pipeline.dog import DOG_SOURCE
 from utmr.pipeline.fft_filter import log_magnitude_spectrum
 from utmr.pipeline.grouping import Markers
 from utmr.pipeline.markers import BLOB_SOURCE, Candidates
@@ -38,6 +39,7 @@ IMAGE_NAMES = (
 
 TEMPLATE_COLORS = ((0, 200, 255), (255, 170, 0), (220, 80, 255), (60, 255, 140))
 BLOB_COLOR = (255, 70, 70)
+DOG_COLOR = (255, 255, 60)
 MARKER_COLOR = (255, 230, 0)
 TIP_COLOR = (255, 40, 40)
 _SHIFT = 4
@@ -77,10 +79,12 @@ def _pt(xy) -> tuple[int, int]:
 
 def draw_candidates(image_u8: np.ndarray, candidates: Candidates) -> np.ndarray:
     """RGB picture of ``image_u8`` with one circle per candidate, coloured by its source
-    (template 0..3: :data:`TEMPLATE_COLORS`; blob: :data:`BLOB_COLOR`), radius half its size."""
+    (template 0..3: :data:`TEMPLATE_COLORS`; blob: :data:`BLOB_COLOR`; DoG: :data:`DOG_COLOR`),
+    radius half its size."""
     rgb = cv2.cvtColor(image_u8, cv2.COLOR_GRAY2RGB)
     for xy, source, size in zip(candidates.xy, candidates.source, candidates.size_px):
-        color = BLOB_COLOR if source == BLOB_SOURCE else TEMPLATE_COLORS[int(source) % len(TEMPLATE_COLORS)]
+        color = {BLOB_SOURCE: BLOB_COLOR, DOG_SOURCE: DOG_COLOR}.get(
+            int(source), TEMPLATE_COLORS[int(source) % len(TEMPLATE_COLORS)])
         radius = int(round(max(0.5 * float(size), 1.5) * _ONE))
         cv2.circle(rgb, _pt(xy), radius, color, 1, cv2.LINE_AA, _SHIFT)
     return rgb
