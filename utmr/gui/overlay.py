@@ -44,7 +44,7 @@ IMAGE_STAGES = {
     "mask": ("mask",),
     "masked": ("mask",),
     "second_pass": ("second_pass",),
-    "candidates": ("templates", "blobs"),
+    "candidates": ("templates", "blobs", "dog"),
     "markers": ("grouping",),
     "overlay": ("wire", "walls", "tip", "risk"),
 }
