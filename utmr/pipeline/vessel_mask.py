@@ -85,9 +85,9 @@ def _closed_small(box: np.ndarray, size: int, max_area_px: int) -> np.ndarray:
     if max_area_px < 1:
         return closed
     added = closed & (1 - box)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(added, connectivity=8)
-    small = np.zeros(n, np.uint8)
-    small[1:] = stats[1:, cv2.CC_STAT_AREA] <= max_area_px
+    n, labels = cv2.connectedComponents(added, connectivity=8)
+    small = (np.bincount(labels.ravel(), minlength=n) <= max_area_px).astype(np.uint8)
+    small[0] = 0
     return box | small[labels]
 
 
