@@ -317,13 +317,22 @@ class Chain:
         keep = mask[iy, ix]
         return markers.Candidates(c.xy[keep], c.score[keep], c.source[keep], c.size_px[keep])
 
-    def _match(self, p: Params, image: np.ndarray, m: _MaskOut, states: tuple | None) -> _Out:
-        if not p.enabled("templates"):
+    @staticmethod
+    def _not_searched(p: Params, stage: str, m: _MaskOut) -> _Out | None:
+        """No candidates from the candidate stage ``stage``, and why, when it cannot search:
+        it is switched off, or the mask stage is on but gave no mask; else None."""
+        if not p.enabled(stage):
             return _Out(markers.Candidates.empty(), OFF)
-        if not p["templates"]["templates"]:
-            return _Out(markers.Candidates.empty(), "no templates in the parameters")
         if p.enabled("mask") and m.mask is None:
             return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
+        return None
+
+    def _match(self, p: Params, image: np.ndarray, m: _MaskOut, states: tuple | None) -> _Out:
+        not_searched = self._not_searched(p, "templates", m)
+        if not_searched is not None:
+            return not_searched
+        if not p["templates"]["templates"]:
+            return _Out(markers.Candidates.empty(), "no templates in the parameters")
         images, problems = self._template_images(p, states)
         if not images:
             return _Out(markers.Candidates.empty(), "; ".join(problems))
@@ -340,10 +349,9 @@ class Chain:
 
     @staticmethod
     def _blobs(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
-        if not p.enabled("blobs"):
-            return _Out(markers.Candidates.empty(), OFF)
-        if p.enabled("mask") and m.mask is None:
-            return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
+        not_searched = Chain._not_searched(p, "blobs", m)
+        if not_searched is not None:
+            return not_searched
         s = p["blobs"]
         lo, hi = s["threshold_range"]
         try:
@@ -361,10 +369,9 @@ class Chain:
 
     @staticmethod
     def _dog(p: Params, image: np.ndarray, m: _MaskOut) -> _Out:
-        if not p.enabled("dog"):
-            return _Out(markers.Candidates.empty(), OFF)
-        if p.enabled("mask") and m.mask is None:
-            return _Out(markers.Candidates.empty(), _needs("mask", "the vessel mask"))
+        not_searched = Chain._not_searched(p, "dog", m)
+        if not_searched is not None:
+            return not_searched
         s = p["dog"]
         try:
             found = dog.detect_dog(image, sigma_small_px=s["sigma_small_px"], sigma_large_px=s["sigma_large_px"],
