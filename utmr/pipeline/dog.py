@@ -26,6 +26,8 @@ centre of the top-left pixel is ``(0.0, 0.0)``; ``roi`` is ``(x0, y0, x1, y1)``,
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -143,15 +145,15 @@ def detect_dog(
         m = np.asarray(mask, bool)
         if m.shape != img.shape:
             raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
-        m = grow_into_bright(m, img, steps=int(lumen_grow_px), level=float(lumen_grow_level))
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Candidates.empty()
     pad = int(np.ceil(3.0 * max(sigma_large_px, curvature_sigma_px))) + 1 + int(search_margin_px)
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
-    crop = img[cy0:cy1, cx0:cx1].astype(np.float32)
-    lumen = None if m is None else np.ascontiguousarray(m[cy0:cy1, cx0:cx1])
+    window = (slice(cy0, cy1), slice(cx0, cx1))
+    crop = img[window].astype(np.float32)
+    lumen = None if m is None else _grown_lumen(m, img, window, int(lumen_grow_px), float(lumen_grow_level))
     large = _blur(crop, sigma_large_px)
     small = _blur(crop, sigma_small_px)
     response = large - small
@@ -164,8 +166,6 @@ def detect_dog(
     peak = response if peak_map == "dog" else curvature / curvature_noise
     side = 2 * int(min_separation_px) + 1
     peaks = (peak >= cv2.dilate(peak, np.ones((side, side), np.uint8))) & (response >= threshold)
-    if min_snr > 0:
-        peaks &= response >= min_snr * _noise(response, interior)
     if min_curvature_snr > 0:
         peaks &= curvature >= min_curvature_snr * curvature_noise
     # only peaks whose pixel lies in the ROI (and near enough the mask)
@@ -175,6 +175,9 @@ def detect_dog(
     search = None if lumen is None else _grown(lumen, int(search_margin_px))
     if search is not None:
         peaks &= search
+    # the response's noise (a median) only when a peak is left for its test
+    if min_snr > 0 and peaks.any():
+        peaks &= response >= min_snr * _noise(response, interior)
     flat = np.flatnonzero(peaks)
     if flat.size == 0:
         return Candidates.empty()
@@ -215,7 +218,17 @@ def smaller_curvature(image: np.ndarray, sigma_px: float) -> np.ndarray:
     dxx = cv2.Sobel(blurred, cv2.CV_32F, 2, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     dyy = cv2.Sobel(blurred, cv2.CV_32F, 0, 2, ksize=3, borderType=cv2.BORDER_REPLICATE)
     dxy = cv2.Sobel(blurred, cv2.CV_32F, 1, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    return 0.5 * (dxx + dyy - np.sqrt((dxx - dyy) ** 2 + 4.0 * dxy * dxy))
+    # 0.5 * (dxx + dyy - sqrt((dxx - dyy)² + 4 dxy dxy)), in place (the same float32 steps)
+    root = np.subtract(dxx, dyy)
+    root *= root
+    dxy4 = np.multiply(dxy, np.float32(4.0), out=blurred)
+    dxy4 *= dxy
+    root += dxy4
+    np.sqrt(root, out=root)
+    out = np.add(dxx, dyy, out=dxx)
+    out -= root
+    out *= np.float32(0.5)
+    return out
 
 
 def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
@@ -228,13 +241,45 @@ def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
 
 
 def _noise(values: np.ndarray, where: np.ndarray | None) -> float:
-    """1.4826 x the median absolute deviation of ``values`` at ``where`` (everywhere if None),
-    from every k-th pixel (k such that about :data:`NOISE_SAMPLES` of them are used); at least
-    1e-6."""
+    """1.4826 x the median absolute deviation of ``values`` (finite) at ``where`` (everywhere
+    if None), from every k-th pixel (k such that about :data:`NOISE_SAMPLES` of them are used);
+    at least 1e-6."""
     n = values.size if where is None else int(np.count_nonzero(where))
     stride = max(1, n // NOISE_SAMPLES)
     v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
-    return max(1.4826 * float(np.median(np.abs(v - np.median(v)))), 1e-6)
+    deviation = np.abs(v - _median(v))
+    return max(1.4826 * float(_median(deviation)), 1e-6)
+
+
+def _median(v: np.ndarray):
+    """``np.median`` of a 1-D array of finite values (the same number, in ``v``'s type), from a
+    partition around the middle only (without ``np.median``'s NaN check)."""
+    half = v.size // 2
+    if v.size % 2:
+        return np.partition(v, half)[half]
+    middle = np.partition(v, (half - 1, half))[half - 1:half + 1]
+    return np.mean(middle)
+
+
+def _grown_lumen(mask: np.ndarray, image: np.ndarray, window: tuple[slice, slice], steps: int,
+                 level: float) -> np.ndarray:
+    """``grow_into_bright(mask, image, ...)`` inside ``window`` (rows, cols slices), a new
+    contiguous bool array. When the window holds every mask pixel and the mask's bounding box
+    grown by ``steps`` px (or reaches the image's border where that box would leave it), the
+    growth is computed on the window alone (the same pixels: the median level is the mask's
+    and no growth reaches past the window); otherwise on the whole frame."""
+    part = mask[window]
+    if steps < 1:
+        return np.ascontiguousarray(part)
+    rows, cols = mask.shape
+    y0, y1, x0, x1 = window[0].start, window[0].stop, window[1].start, window[1].stop
+    x, y, w, h = cv2.boundingRect(part.view(np.uint8))
+    inside = (w > 0 and np.count_nonzero(part) == np.count_nonzero(mask)
+              and (x >= steps or x0 == 0) and (y >= steps or y0 == 0)
+              and (x + w + steps <= x1 - x0 or x1 == cols) and (y + h + steps <= y1 - y0 or y1 == rows))
+    if inside:
+        return grow_into_bright(part, image[window], steps=steps, level=level)
+    return np.ascontiguousarray(grow_into_bright(mask, image, steps=steps, level=level)[window])
 
 
 def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np.ndarray,
@@ -243,11 +288,7 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
     ``4 * sigma_px`` px, Gaussian-weighted (``sigma_px``; normalised convolution, edge pixels
     replicated); infinite where the lumen holds less than :data:`MIN_LUMEN_WEIGHT` of the
     window's weight."""
-    radius = int(np.ceil(4.0 * sigma_px))
-    d = np.arange(-radius, radius + 1)
-    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
-    g = np.exp(-(dx * dx + dy * dy) / (2.0 * sigma_px * sigma_px))
-    g /= g.sum()
+    dy, dx, g = _gaussian_window(float(sigma_px))
     h, w = image.shape
     rows = np.clip(ys[:, None] + dy, 0, h - 1)
     cols = np.clip(xs[:, None] + dx, 0, w - 1)
@@ -257,14 +298,38 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
                     np.inf)
 
 
+@functools.lru_cache(maxsize=8)
+def _gaussian_window(sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The square of half-side ``ceil(4 * sigma_px)`` px, row by row: offsets dy, dx (int) and
+    the Gaussian weights (``sigma_px``) summing to 1. Cached; read-only."""
+    radius = int(np.ceil(4.0 * sigma_px))
+    d = np.arange(-radius, radius + 1)
+    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    g = np.exp(-(dx * dx + dy * dy) / (2.0 * sigma_px * sigma_px))
+    g /= g.sum()
+    for a in (dy, dx, g):
+        a.flags.writeable = False
+    return dy, dx, g
+
+
+@functools.lru_cache(maxsize=1)
+def _void_window() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The square of half-side :data:`VOID_REACH_PX` px, row by row: offsets dy, dx (int), the
+    pixels within that reach and those within 1.5 px (bool). Cached; read-only."""
+    d = np.arange(-VOID_REACH_PX, VOID_REACH_PX + 1)
+    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    r2 = dx * dx + dy * dy
+    out = (dy, dx, r2 <= VOID_REACH_PX * VOID_REACH_PX, r2 <= 2)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def _void_diameter_at(image: np.ndarray, level: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
     """At the pixels (ys, xs): the diameter (px) of the disc as large as the void there, from
     the pixels within :data:`VOID_REACH_PX` px darker than halfway between the surroundings'
     ``level`` (the large blur) and the darkest pixel within 1.5 px; at least 1 px."""
-    d = np.arange(-VOID_REACH_PX, VOID_REACH_PX + 1)
-    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
-    r2 = dx * dx + dy * dy
-    reach, core = r2 <= VOID_REACH_PX * VOID_REACH_PX, r2 <= 2
+    dy, dx, reach, core = _void_window()
     h, w = image.shape
     values = image[np.clip(ys[:, None] + dy, 0, h - 1), np.clip(xs[:, None] + dx, 0, w - 1)]
     darkest = np.where(core, values, np.inf).min(axis=1)
