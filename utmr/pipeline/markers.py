@@ -106,6 +106,37 @@ def _template_void_diameter(template: np.ndarray) -> float:
     return float(2.0 * np.sqrt(area / np.pi))
 
 
+@dataclass(frozen=True)
+class _Template:
+    """A template ready for :func:`_ncc`: ``t`` the float32 pixels, ``tz`` the same minus their
+    mean, ``scale`` the sum of ``tz``² times the pixel count, ``void_px`` the diameter of its
+    dark void (:func:`_template_void_diameter`), ``flat`` whether all its pixels are equal."""
+
+    t: np.ndarray
+    tz: np.ndarray
+    scale: float
+    void_px: float
+    flat: bool
+
+
+def _prepared(template: np.ndarray) -> _Template:
+    """:class:`_Template` of a 2-D array, cached by its pixels (the chain passes the same
+    templates every frame)."""
+    t = np.asarray(template)
+    return _prepared_from(t.tobytes(), t.shape, t.dtype.str)
+
+
+@functools.lru_cache(maxsize=64)
+def _prepared_from(data: bytes, shape: tuple[int, ...], dtype: str) -> _Template:
+    t = np.frombuffer(data, dtype).reshape(shape).astype(np.float32)
+    tz = t - t.mean()
+    th, tw = t.shape
+    for a in (t, tz):
+        a.flags.writeable = False
+    return _Template(t=t, tz=tz, scale=float((tz * tz).sum()) * th * tw, void_px=_template_void_diameter(t),
+                     flat=float(t.max()) == float(t.min()))
+
+
 def _parabola_vertex(left: np.ndarray, centre: np.ndarray, right: np.ndarray, valid: np.ndarray):
     """Offset in [-0.5, 0.5] of the vertex of the parabola through three equally spaced values."""
     curv = left - 2.0 * centre + right
@@ -135,12 +166,13 @@ def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarra
     ``filter2D`` would switch to a DFT, go to ``cv2.matchTemplate``). Windows whose variance
     is negligible (below 1e-6 of the largest window variance, or zero) get 0.
     """
-    return _ncc(np.asarray(image, np.float32), np.asarray(template, np.float32), {})
+    return _ncc(np.asarray(image, np.float32), _prepared(np.asarray(template, np.float32)), {})
 
 
-def _ncc(img: np.ndarray, t: np.ndarray, stats: dict) -> np.ndarray:
-    """:func:`normalised_correlation` of float32 arrays; ``stats`` keeps the local window
+def _ncc(img: np.ndarray, template: _Template, stats: dict) -> np.ndarray:
+    """:func:`normalised_correlation` of a float32 ``img``; ``stats`` keeps the local window
     statistics per template size for further templates on the same ``img``."""
+    t = template.t
     th, tw = t.shape
     if th * tw > _DIRECT_MAX_AREA:
         return cv2.matchTemplate(img, t, cv2.TM_CCOEFF_NORMED)
@@ -158,11 +190,9 @@ def _ncc(img: np.ndarray, t: np.ndarray, stats: dict) -> np.ndarray:
         flat = var <= floor
         var = cv2.max(var, floor)
         stats[key] = (var, flat)
-    tz = t - t.mean()
-    scale = float((tz * tz).sum()) * th * tw
-    corr = cv2.filter2D(img, cv2.CV_32F, tz, borderType=cv2.BORDER_REPLICATE)
+    corr = cv2.filter2D(img, cv2.CV_32F, template.tz, borderType=cv2.BORDER_REPLICATE)
     corr = corr[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
-    r = cv2.divide(corr, cv2.sqrt(var * np.float32(scale)))
+    r = cv2.divide(corr, cv2.sqrt(var * np.float32(template.scale)))
     r[flat] = 0.0
     return r
 
@@ -197,8 +227,8 @@ def match_templates(
         t = np.asarray(template)
         if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
             raise ValueError(f"template {index}: sides must be odd, got shape {t.shape}")
-        t = t.astype(np.float32, copy=False)
-        if float(t.max()) == float(t.min()):
+        prepared = _prepared(t)
+        if prepared.flat:
             raise ValueError(f"template {index} is flat (all pixels equal)")
         hy, hx = t.shape[0] // 2, t.shape[1] // 2
         cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
@@ -208,9 +238,11 @@ def match_templates(
         crop = crops.get((hx, hy))
         if crop is None:
             crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
-        r = _ncc(crop, t, stats)
-        peaks = (r >= cv2.dilate(r, _NMS_KERNEL)) & (r >= threshold)
-        flat = np.flatnonzero(peaks)
+        r = _ncc(crop, prepared, stats)
+        high = r >= threshold
+        if not high.any():
+            continue
+        flat = np.flatnonzero((r >= cv2.dilate(r, _NMS_KERNEL)) & high)
         if flat.size == 0:
             continue
         ys, xs = np.divmod(flat, r.shape[1])
@@ -224,7 +256,7 @@ def match_templates(
                 xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
                 score=np.clip(r[ys, xs][inside].astype(np.float64), -1.0, 1.0),
                 source=np.full(n, index, int),
-                size_px=np.full(n, _template_void_diameter(t)),
+                size_px=np.full(n, prepared.void_px),
             )
         )
     if not found:
