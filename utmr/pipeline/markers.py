@@ -376,13 +376,22 @@ def _level_range(min_threshold: float, max_threshold: float, step: float, lo: fl
     values lie in ``lo .. hi`` (a threshold below ``lo`` makes it all white, one at or above
     ``hi`` all black: no blob either way). Returns the (min, max) thresholds to give the
     detector, or None if no threshold is left."""
-    count = max(int(np.ceil((float(max_threshold) - float(min_threshold)) / float(step))), 0) + 1
-    ladder = np.add.accumulate(np.r_[float(min_threshold), np.full(count, float(step))])
-    ladder = ladder[ladder < max_threshold]
-    levels = ladder[(ladder >= lo) & (ladder < hi)]
-    if not len(levels):
+    ladder = _ladder(float(min_threshold), float(max_threshold), float(step))
+    first, end = np.searchsorted(ladder, (lo, hi))
+    if first >= end:
         return None
-    return float(levels[0]), min(float(levels[-1]) + 0.5 * float(step), float(max_threshold))
+    return float(ladder[first]), min(float(ladder[end - 1]) + 0.5 * float(step), float(max_threshold))
+
+
+@functools.lru_cache(maxsize=16)
+def _ladder(min_threshold: float, max_threshold: float, step: float) -> np.ndarray:
+    """The detector's thresholds ``min_threshold``, ``+ step``, ... below ``max_threshold``,
+    accumulated one step at a time (ascending; cached, read-only)."""
+    count = max(int(np.ceil((max_threshold - min_threshold) / step)), 0) + 1
+    ladder = np.add.accumulate(np.r_[min_threshold, np.full(count, step)])
+    ladder = ladder[ladder < max_threshold]
+    ladder.flags.writeable = False
+    return ladder
 
 
 _TINY = 1e-12
@@ -396,6 +405,30 @@ def _upper_limit(value: float) -> float:
     if value >= 1.0:
         return 1e9
     return float(np.nextafter(np.float32(max(value, _TINY)), np.float32(np.inf)))
+
+
+@functools.lru_cache(maxsize=32)
+def _detector_params(levels: tuple[float, float], step: float, repeatability: int, area, circularity, convexity,
+                     inertia) -> cv2.SimpleBlobDetector_Params:
+    """``cv2.SimpleBlobDetector_Params`` for dark blobs: thresholds ``levels`` (min, max) every
+    ``step``, at least ``repeatability`` levels, and the (min, max) of each filter as OpenCV takes
+    them (see :func:`detect_blobs`). Cached: not to be changed."""
+    params = cv2.SimpleBlobDetector_Params()
+    params.minThreshold, params.maxThreshold = levels
+    params.thresholdStep = step
+    params.minRepeatability = repeatability
+    params.minDistBetweenBlobs = 1.0
+    params.filterByColor = True
+    params.blobColor = 0
+    params.filterByArea = True
+    params.minArea, params.maxArea = area
+    params.filterByCircularity = True
+    params.minCircularity, params.maxCircularity = circularity
+    params.filterByConvexity = True
+    params.minConvexity, params.maxConvexity = convexity
+    params.filterByInertia = True
+    params.minInertiaRatio, params.maxInertiaRatio = inertia
+    return params
 
 
 def detect_blobs(
@@ -461,26 +494,12 @@ def detect_blobs(
     if levels is None:
         return Candidates.empty()
     n_levels = int(np.ceil((max_threshold - min_threshold) / threshold_step))
-
-    params = cv2.SimpleBlobDetector_Params()
-    params.minThreshold, params.maxThreshold = levels
-    params.thresholdStep = float(threshold_step)
-    params.minRepeatability = int(max(1, min(min_repeatability, n_levels)))
-    params.minDistBetweenBlobs = 1.0
-    params.filterByColor = True
-    params.blobColor = 0
-    params.filterByArea = True
-    params.minArea = max(float(min_area), _TINY)
-    params.maxArea = max(float(max_area), _TINY)
-    params.filterByCircularity = True
-    params.minCircularity = max(float(min_circularity), _TINY)
-    params.maxCircularity = _upper_limit(max_circularity)
-    params.filterByConvexity = True
-    params.minConvexity = max(float(min_convexity), _TINY)
-    params.maxConvexity = _upper_limit(max_convexity)
-    params.filterByInertia = True
-    params.minInertiaRatio = max(float(min_inertia), _TINY)
-    params.maxInertiaRatio = _upper_limit(max_inertia)
+    params = _detector_params(
+        levels, float(threshold_step), int(max(1, min(min_repeatability, n_levels))),
+        (max(float(min_area), _TINY), max(float(max_area), _TINY)),
+        (max(float(min_circularity), _TINY), _upper_limit(max_circularity)),
+        (max(float(min_convexity), _TINY), _upper_limit(max_convexity)),
+        (max(float(min_inertia), _TINY), _upper_limit(max_inertia)))
     keypoints = cv2.SimpleBlobDetector_create(params).detect(crop)
     if not keypoints:
         return Candidates.empty()
