@@ -10,6 +10,7 @@ import pytest
 from utmr.pipeline import IMAGE_NAMES, Chain, Params
 from utmr.pipeline.markers import cut_template, save_template
 from utmr.pipeline.schema import STAGE_NAMES
+from utmr.pipeline.subpixel import detrended_centroid
 
 SHAPE = (160, 160)
 
@@ -266,3 +267,18 @@ def test_candidates_image_colours_each_source():
         # anti-aliased circle on black: every well-lit pixel is a shade of the source's colour
         shade = lit / lit.max(axis=1, keepdims=True)
         assert np.allclose(shade, np.array(colour) / max(colour), atol=0.06)
+
+
+def test_detrended_refinement_moves_the_grouped_markers_and_reruns_only_from_grouping():
+    frame = tube_frame()
+    chain = Chain()
+    plain = chain.run(frame)
+    refine = {"grouping.refine": "detrended_centroid", "grouping.refine_radius_px": 1.5, "grouping.refine_ring_px": 4.0}
+    moved = chain.run(frame, params=chain.params.replace(refine))
+    assert {"mask", "blobs", "dog"} <= moved.cached and "grouping" not in moved.cached
+    expected = detrended_centroid(frame, plain.markers.xy, lumen=plain.mask, radius_px=1.5, ring_px=4.0)
+    assert np.allclose(moved.markers.xy, expected[np.lexsort((expected[:, 0], expected[:, 1]))])
+    assert not np.array_equal(moved.markers.xy, plain.markers.xy)
+    hit, real = _matched(moved.markers.xy, DOTS, 0.3)
+    assert hit.all() and real.all()
+    assert np.allclose(moved.wire.markers_xy, moved.detected_xy)

@@ -47,7 +47,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
-from utmr.pipeline import dog, grouping, markers, risk, tip_angle, walls, wire
+from utmr.pipeline import dog, grouping, markers, risk, subpixel, tip_angle, walls, wire
 from utmr.pipeline.edges import canny_edges
 from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
@@ -193,7 +193,7 @@ class Chain:
         dog_image = "input" if p["dog"]["image"] == "input" else "second_pass"
         step("dog", (dog_image, "mask"), None,
              lambda: self._dog(p, outs[dog_image].value, outs["mask"].value))
-        step("grouping", ("templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
+        step("grouping", ("input", "mask", "templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
         step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
         step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
@@ -397,6 +397,11 @@ class Chain:
         s = p["grouping"]
         distance_px = grouping.distance_mm_to_px(s["distance"], spacing) if s["unit"] == "mm" else s["distance"]
         found = grouping.group_candidates(cands, distance_px=distance_px)
+        m = outs["mask"].value
+        if s.get("refine", "none") == "detrended_centroid" and len(found.xy) and m.lumen is not None:
+            xy = subpixel.detrended_centroid(outs["input"].value, found.xy, lumen=m.lumen,
+                                             radius_px=s["refine_radius_px"], ring_px=s["refine_ring_px"])
+            found = found.moved_to(xy)
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod

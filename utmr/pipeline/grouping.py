@@ -32,6 +32,13 @@ class Markers:
     def __len__(self) -> int:
         return len(self.score)
 
+    def moved_to(self, xy: np.ndarray) -> Markers:
+        """These markers at the new positions ``xy`` ((m, 2) [x, y] px), sorted again by y then x."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(len(self), 2)
+        order = np.lexsort((xy[:, 0], xy[:, 1]))
+        size = None if self.size_px is None else self.size_px[order]
+        return Markers(xy=xy[order], score=self.score[order], count=self.count[order], size_px=size)
+
     @staticmethod
     def empty() -> Markers:
         """No markers."""

@@ -505,13 +505,24 @@ SCHEMA: tuple[Stage, ...] = (
            default_enabled=False, required=False, ordered=(("sigma_small_px", "sigma_large_px"),),
            strict_order=True),
     _stage("grouping", "Grouping",
-           "Candidates closer than a distance are one marker at their score-weighted centroid.",
+           "Candidates closer than a distance are one marker at their score-weighted centroid, optionally "
+           "moved to its void's detrended dark centroid.",
            [
                _p("distance", "float", 2.0, 0.0, 50.0, 0.1,
                  help="Candidates closer than this are one marker (unit below)."),
                _p("unit", "choice", "mm", choices=("mm", "px"),
                  help="Unit of the grouping distance."),
-           ]),
+               _p("refine", "choice", "none", choices=("none", "detrended_centroid"), required=False,
+                 help="Then move each marker: none, or to its void's dark centroid in the input frame "
+                      "over a plane fitted to the lumen around it (not pulled towards the wall where the "
+                      "lumen's signal slopes down to it)."),
+               _p("refine_radius_px", "float", 1.5, 0.5, 4.0, 0.1, unit="px", required=False,
+                 help="Refinement: the void's pixels within this distance of the marker form the centroid."),
+               _p("refine_ring_px", "float", 4.0, 1.5, 8.0, 0.1, unit="px", required=False,
+                 help="Refinement: the plane is fitted to the lumen beyond the radius + 0.5 px, out to "
+                      "this distance; must exceed the radius."),
+           ],
+           ordered=(("refine_radius_px", "refine_ring_px"),), strict_order=True),
     _stage("wire", "Wire",
            "Keeps the markers of the main chain, orders them along the wire from the tip and fits "
            "a spline through them.",
