@@ -253,7 +253,8 @@ def grow_into_bright(mask: np.ndarray, image: np.ndarray, *, steps: int, level: 
     x, y, w, h = cv2.boundingRect(m.view(np.uint8))
     x0, y0, x1, y1 = _grown_box((x, y, w, h), int(steps), m.shape)
     box = m[y0:y1, x0:x1].view(np.uint8)
-    median = _median(img, m.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
+    inside = m[y:y + h, x:x + w]
+    median = _median(img[y:y + h, x:x + w], inside.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
     bright = (img[y0:y1, x0:x1] >= level * median).view(np.uint8)
     grown = box
     for _ in range(int(steps)):
@@ -269,7 +270,7 @@ OUTSIDE_FILLS = ("zero", "mean", "edge")
 def _median(image: np.ndarray, where: np.ndarray) -> int:
     """The median gray level of a uint8 ``image`` where ``where`` is nonzero (the mean of the
     two middle values, rounded down, for an even count; 0 if nowhere), from its histogram."""
-    cumulative = cv2.calcHist([image], [0], where, [256], [0, 256]).ravel().cumsum()
+    cumulative = np.bincount(image[where != 0], minlength=256).cumsum()
     n = int(cumulative[-1])
     if n == 0:
         return 0
