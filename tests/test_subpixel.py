@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from utmr.pipeline.subpixel import MIN_RING_PX, detrended_centroid
+from utmr.pipeline.subpixel import MAX_DRIFT_PX, MIN_RING_PX, detrended_centroid
 
 SHAPE = (48, 64)
 YY, XX = np.mgrid[: SHAPE[0], : SHAPE[1]].astype(float)
@@ -85,3 +85,12 @@ def test_empty_input_and_bad_arguments():
         detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen, radius_px=4.0, ring_px=4.0)
     with pytest.raises(ValueError, match="one shape"):
         detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen[:10])
+
+
+def test_a_marker_moves_at_most_the_drift_limit():
+    # a marker 3 px from the only void in reach: it heads for it but stops MAX_DRIFT_PX away
+    image = void_frame(33.0, 20.0, depth=120.0, sigma=1.2)
+    found = detrended_centroid(image, np.array([[30.0, 20.0]]), lumen=np.ones(SHAPE, bool), radius_px=1.5,
+                               ring_px=4.0)
+    assert found[0, 0] > 30.5 and found[0, 0] <= 30.0 + MAX_DRIFT_PX + 1e-9
+    assert abs(found[0, 1] - 20.0) < 0.05

@@ -15,41 +15,48 @@ import functools
 
 import numpy as np
 
-ITERATIONS = 3  # the window is re-centred on each estimate in turn
+ITERATIONS = 3  # the centroid's window is re-centred on each estimate in turn
 RIDGE = 1e-6  # added to the normal equations' diagonal: a ring on one line still gives a plane
 MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding errors do not)
 MIN_RING_PX = 6  # fewer lumen pixels than this in the ring: no plane, the marker stays
+MAX_DRIFT_PX = 2  # a marker moves at most this far (px, along x and along y) from where it was
 
 
 @functools.lru_cache(maxsize=8)
-def _geometry(half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per pixel of a ``2 half + 1`` px square window, row by row: its x and y offsets from the
-    centre pixel (px), the plane's terms ``(1, x, y)`` (k, 3) and their pairwise products (k, 9)."""
-    oy, ox = (a.ravel().astype(np.float64) for a in np.mgrid[-half:half + 1, -half:half + 1])
+def _geometry(reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel of a ``2 reach + 1`` px square, row by row: its ``[x, y]`` offset from the
+    centre pixel (k, 2, px), the plane's terms ``(1, x, y)`` (k, 3) and their pairwise products
+    (k, 9)."""
+    oy, ox = (a.ravel().astype(np.float64) for a in np.mgrid[-reach:reach + 1, -reach:reach + 1])
+    offsets = np.column_stack([ox, oy])
     basis = np.column_stack([np.ones_like(ox), ox, oy])
     products = (basis[:, :, None] * basis[:, None, :]).reshape(len(ox), 9)
-    for array in (ox, oy, basis, products):
+    for array in (offsets, basis, products):
         array.flags.writeable = False
-    return ox, oy, basis, products
+    return offsets, basis, products
 
 
-def _windows(image: np.ndarray, lumen: np.ndarray, ix: np.ndarray, iy: np.ndarray, half: int):
-    """The windows of ``image`` (as float64) and of ``lumen`` centred on pixels ``(ix, iy)``,
-    each flattened row by row to ``(m, (2 half + 1)^2)``; pixels beyond the frame repeat the
-    edge in the image and lie outside the lumen."""
+def _patches(image: np.ndarray, lumen: np.ndarray, pixel: np.ndarray, reach: int):
+    """The ``2 reach + 1`` px squares of ``image`` (as float64; the edge repeated beyond the
+    frame) and of ``lumen`` (False beyond the frame) centred on ``pixel`` ((m, 2) [x, y]),
+    each flattened row by row to (m, k)."""
     rows, cols = image.shape
-    m = len(ix)
-    if ix.min() >= half and iy.min() >= half and ix.max() < cols - half and iy.max() < rows - half:
-        offsets = (np.arange(-half, half + 1)[:, None] * cols + np.arange(-half, half + 1)[None, :]).ravel()
-        flat = (iy * cols + ix)[:, None] + offsets[None, :]
-        return np.take(image.ravel(), flat).astype(np.float64), np.take(lumen.ravel(), flat)
-    offsets = np.arange(-half, half + 1)
-    r = iy[:, None] + offsets[None, :]
-    c = ix[:, None] + offsets[None, :]
+    grid = np.arange(-reach, reach + 1)
+    r = pixel[:, 1, None] + grid
+    c = pixel[:, 0, None] + grid
     in_frame = ((r >= 0) & (r < rows))[:, :, None] & ((c >= 0) & (c < cols))[:, None, :]
     r = np.minimum(np.maximum(r, 0), rows - 1)[:, :, None]
     c = np.minimum(np.maximum(c, 0), cols - 1)[:, None, :]
+    m = len(pixel)
     return image[r, c].reshape(m, -1).astype(np.float64), (lumen[r, c] & in_frame).reshape(m, -1)
+
+
+def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """(m, k) distances (px) from each pixel at ``offsets`` ((k, 2)) to the points ``frac``
+    ((m, 2) [x, y] px), both relative to the same centre pixel."""
+    dx = offsets[:, 0] - frac[:, 0, None]
+    dy = offsets[:, 1] - frac[:, 1, None]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, radius_px: float = 1.5,
@@ -57,16 +64,16 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     """Markers ``xy`` ((m, 2) [x, y] px) moved to their voids' detrended dark centroids in
     ``image`` (2-D, any numeric type).
 
-    Per marker, :data:`ITERATIONS` times (each time around the last result): a plane
-    ``a + b x + c y`` is fitted by least squares to the ``lumen`` (2-D bool, same shape) pixels
-    whose centres lie more than ``radius_px`` + 0.5 px and at most ``ring_px`` px from the
-    marker; the new position is the centroid of the lumen pixels around the marker, each
-    weighted by how far the image lies below the plane there (pixels above it weigh nothing)
-    times a disc of radius ``radius_px`` px with a 1 px soft edge (full weight within
-    ``radius_px`` - 0.5 px, none beyond ``radius_px`` + 0.5 px). A marker keeps its position
-    when its ring holds fewer than :data:`MIN_RING_PX` lumen pixels or nothing in reach lies
-    below the plane. Pixels beyond the frame count as outside the lumen. Returns a new (m, 2)
-    float64 array.
+    Per marker, a plane ``a + b x + c y`` is fitted by least squares to the ``lumen`` (2-D
+    bool, same shape) pixels whose centres lie more than ``radius_px`` + 0.5 px and at most
+    ``ring_px`` px from the marker; then, :data:`ITERATIONS` times (each time around the last
+    result), the marker moves to the centroid of the lumen pixels around it, each weighted by
+    how far the image lies below the plane there (pixels above it weigh nothing) times a disc
+    of radius ``radius_px`` px with a 1 px soft edge (full weight within ``radius_px`` - 0.5 px,
+    none beyond ``radius_px`` + 0.5 px). A marker moves at most :data:`MAX_DRIFT_PX` px along
+    each axis, and keeps its position when its ring holds fewer than :data:`MIN_RING_PX` lumen
+    pixels or nothing in reach lies below the plane. Pixels beyond the frame count as outside
+    the lumen. Returns a new (m, 2) float64 array.
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     image = np.asarray(image)
@@ -75,29 +82,27 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         raise ValueError(f"image {image.shape} and lumen {lumen.shape} must be 2-D and of one shape")
     if not 0.0 < radius_px < ring_px:
         raise ValueError(f"need 0 < radius_px < ring_px, got {radius_px} and {ring_px} px")
-    out = xy.copy()
     if len(xy) == 0:
-        return out
-    half = int(np.ceil(ring_px))
-    ox, oy, basis, products = _geometry(half)
-    rows, cols = image.shape
-    for _ in range(ITERATIONS):
-        ix = np.minimum(np.maximum(np.rint(out[:, 0]).astype(int), 0), cols - 1)
-        iy = np.minimum(np.maximum(np.rint(out[:, 1]).astype(int), 0), rows - 1)
-        values, inside = _windows(image, lumen, ix, iy, half)
-        r = np.hypot(ox - (out[:, 0] - ix)[:, None], oy - (out[:, 1] - iy)[:, None])
-        ring = (inside & (r > radius_px + 0.5) & (r <= ring_px)).astype(np.float64)
-        normal = (ring @ products).reshape(-1, 3, 3) + RIDGE * np.eye(3)
-        fitted = ring.sum(axis=1) >= MIN_RING_PX
-        coef = np.linalg.solve(normal, ((ring * values) @ basis)[:, :, None])[:, :, 0]
-        below = coef @ basis.T - values
-        taper = np.minimum(np.maximum(radius_px + 0.5 - r, 0.0), 1.0)  # a disc with a 1 px soft edge: no pixel jumps in or out
-        weight = np.where(inside & (below > MIN_DEPTH), below * taper, 0.0)
+        return xy.copy()
+    reach = int(np.ceil(max(ring_px, radius_px + 0.5 + MAX_DRIFT_PX)))
+    offsets, basis, products = _geometry(reach)
+    pixel = np.rint(xy).astype(int)
+    values, inside = _patches(image, lumen, pixel, reach)
+    here = xy - pixel  # each marker relative to its patch's centre pixel, px
+    r = _distances(offsets, here)
+    ring = (inside & (r > radius_px + 0.5) & (r <= ring_px)).astype(np.float64)
+    normal = (ring @ products).reshape(-1, 3, 3) + RIDGE * np.eye(3)
+    fitted = ring.sum(axis=1) >= MIN_RING_PX
+    plane = np.linalg.solve(normal, ((ring * values) @ basis)[:, :, None])[:, :, 0]
+    depth = np.where(inside, plane @ basis.T - values, 0.0)
+    depth[depth <= MIN_DEPTH] = 0.0
+    for step in range(ITERATIONS):
+        if step:
+            r = _distances(offsets, here)
+        weight = depth * np.minimum(np.maximum(radius_px + 0.5 - r, 0.0), 1.0)  # disc, 1 px soft edge
         total = weight.sum(axis=1)
         move = fitted & (total > 0)
         if not move.any():
             break
-        safe = np.where(move, total, 1.0)
-        out[move, 0] = (ix + (weight @ ox) / safe)[move]
-        out[move, 1] = (iy + (weight @ oy) / safe)[move]
-    return out
+        here[move] = ((weight @ offsets) / np.where(move, total, 1.0)[:, None])[move]
+    return xy + np.clip(here - (xy - pixel), -MAX_DRIFT_PX, MAX_DRIFT_PX)
