@@ -282,3 +282,31 @@ def test_detrended_refinement_moves_the_grouped_markers_and_reruns_only_from_gro
     hit, real = _matched(moved.markers.xy, DOTS, 0.3)
     assert hit.all() and real.all()
     assert np.allclose(moved.wire.markers_xy, moved.detected_xy)
+
+
+def band_frame(dots, noise=3.0):
+    """A bright vertical band (x 40-120 px, gray 200 on 30) with dark Gaussian dots (sigma 1.2 px)."""
+    rng = np.random.default_rng(1)
+    image = np.full(SHAPE, 30, np.float32)
+    image[5:155, 40:121] = 200
+    yy, xx = np.mgrid[: SHAPE[0], : SHAPE[1]]
+    for x, y in dots:
+        image -= 150 * np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * 1.2**2))
+    image = cv2.GaussianBlur(image, (0, 0), 0.7) + rng.normal(0, noise, SHAPE)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def test_wire_ends_parameter_reaches_the_wire_stage():
+    # dots straight down x = 80; a false one off to the side hangs, in the ordering tree, from
+    # the next-to-last dot, farther from it than the last dot
+    wire_dots = np.array([[80.0, y] for y in (30, 50, 70, 90, 110)])
+    frame = band_frame(np.vstack([wire_dots, [[112.0, 96.0]]]))
+    base = Params.defaults().replace({"wire.off_path": "drop"})
+    chain = Chain(base)
+    farthest = chain.run(frame)
+    assert len(farthest.markers.xy) == 6
+    assert not _matched(farthest.detected_xy, wire_dots, 1.0)[1].all()
+    straightest = chain.run(frame, params=base.replace({"wire.ends": "straightest"}))
+    assert {"grouping", "mask"} <= straightest.cached and "wire" not in straightest.cached
+    hit, real = _matched(straightest.detected_xy, wire_dots, 1.0)
+    assert hit.all() and real.all()

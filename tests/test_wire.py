@@ -136,3 +136,19 @@ def test_duplicates_count_once_and_too_few_markers_raise():
         fit_wire([[0.0, 0.0], [1.0, 1.0]], degree=0)
     with pytest.raises(ValueError, match="samples_per_gap"):
         fit_wire([[0.0, 0.0], [1.0, 1.0]], samples_per_gap=0)
+
+
+def test_the_straightest_leaf_ends_the_wire_not_the_farthest():
+    # a wire down a slight curve; at its lower end a false marker 50 px off to the side hangs from
+    # the same next-to-last marker as the true last one, 20 px further on
+    wire = np.array([[100.0, 20.0], [102.0, 45.0], [105.0, 70.0], [109.0, 95.0], [114.0, 120.0]])
+    true_last = [119.0, 140.0]
+    side = [160.0, 110.0]
+    pts = np.vstack([wire, [true_last], [side]])
+    size = np.full(len(pts), 3.0)
+    size[0] = 6.0
+    farthest = fit_wire(pts, marker_size=size)
+    assert farthest.order.tolist() == [0, 1, 2, 3, 4, 6]
+    straightest = fit_wire(pts, marker_size=size, straightest_ends=True)
+    assert straightest.order.tolist() == [0, 1, 2, 3, 4, 5]
+    assert fit_wire(wire, marker_size=size[:5], straightest_ends=True).order.tolist() == [0, 1, 2, 3, 4]

@@ -398,7 +398,7 @@ class Chain:
         distance_px = grouping.distance_mm_to_px(s["distance"], spacing) if s["unit"] == "mm" else s["distance"]
         found = grouping.group_candidates(cands, distance_px=distance_px)
         m = outs["mask"].value
-        if s.get("refine", "none") == "detrended_centroid" and len(found.xy) and m.lumen is not None:
+        if s["refine"] == "detrended_centroid" and len(found.xy) and m.lumen is not None:
             xy = subpixel.detrended_centroid(outs["input"].value, found.xy, lumen=m.lumen,
                                              radius_px=s["refine_radius_px"], ring_px=s["refine_ring_px"])
             found = found.moved_to(xy)
@@ -419,7 +419,8 @@ class Chain:
         try:
             fitted = wire.fit_wire(found.xy[selected], mask=outs["mask"].value.lumen,
                                    marker_score=found.score[selected], marker_size=size,
-                                   samples_per_gap=s["samples_per_gap"], degree=s["degree"])
+                                   samples_per_gap=s["samples_per_gap"], degree=s["degree"],
+                                   straightest_ends=s["ends"] == "straightest")
         except ValueError as error:
             return _Out(_WireOut(None, selected), str(error))
         on_path = selected[fitted.order]

@@ -537,6 +537,10 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Markers of the group that are not on the wire's path (side branches of "
                  "the tree that orders them, or ahead of a large tip marker; usually false "
                  "detections): kept among the detections or dropped."),
+               _p("ends", "choice", "farthest", choices=("farthest", "straightest"), required=False,
+                 help="Which marker ends the wire where several hang from the next-to-last one: the "
+                 "farthest (the ordering tree's longest path) or the one turning least from the "
+                 "wire's direction."),
            ]),
     _stage("walls", "Wall distance",
            "Distance from the wire to the vessel wall along sparse rays (or the exact EDT).",

@@ -109,8 +109,10 @@ def _tree_distances(neighbours: list[list[int]], dist: list[list[float]], start:
     return length, pred
 
 
-def _longest_tree_path(points: np.ndarray) -> list[int]:
-    """Indices of the points along the diameter of their Euclidean minimum spanning tree."""
+def _longest_tree_path(points: np.ndarray, *, straightest_ends: bool = False) -> list[int]:
+    """Indices of the points along the diameter of their Euclidean minimum spanning tree; with
+    ``straightest_ends``, each end of it then replaced by the leaf of the same next-to-last
+    point that turns least from the path's last step (see :func:`_straighten_end`)."""
     dist = cdist(points, points).tolist()
     neighbours = _minimum_spanning_tree(dist)
     from_first, _ = _tree_distances(neighbours, dist, 0)
@@ -119,7 +121,28 @@ def _longest_tree_path(points: np.ndarray) -> list[int]:
     path = [max(range(len(from_a)), key=from_a.__getitem__)]
     while path[-1] != a:
         path.append(pred[path[-1]])
-    return path[::-1]
+    path = path[::-1]
+    if straightest_ends and len(path) >= 3:
+        xy = points.tolist()
+        path = _straighten_end(_straighten_end(path, neighbours, xy)[::-1], neighbours, xy)[::-1]
+    return path
+
+
+def _straighten_end(path: list[int], neighbours: list[list[int]], xy: list[list[float]]) -> list[int]:
+    """``path`` (at least 3 points) with its last point replaced by the tree leaf hanging from
+    the next-to-last point whose step turns least from the step before it: a wire runs on
+    smoothly, so of two leaves at the end the farther one off to the side is the false one."""
+    before, last = path[-3], path[-2]
+    leaves = [j for j in neighbours[last] if len(neighbours[j]) == 1 and j != before]
+    if len(leaves) < 2:
+        return path
+    ax, ay = xy[last][0] - xy[before][0], xy[last][1] - xy[before][1]
+
+    def turn(j: int) -> float:
+        bx, by = xy[j][0] - xy[last][0], xy[j][1] - xy[last][1]
+        return float(np.arctan2(abs(ax * by - ay * bx), ax * bx + ay * by))
+
+    return path[:-1] + [min(leaves, key=lambda j: (turn(j), j))]
 
 
 def _largest_is_tip(path: list[int], size: list[float]) -> list[int] | None:
@@ -164,6 +187,7 @@ def fit_wire(
     marker_size=None,
     samples_per_gap: int = 10,
     degree: int = 2,
+    straightest_ends: bool = False,
 ) -> Wire:
     """Order ``markers_xy`` (m, 2) px along the wire, choose the tip and fit a spline.
 
@@ -172,7 +196,9 @@ def fit_wire(
     1-3, see the module docstring). The spline is ``scipy.interpolate.splprep`` of degree
     ``min(degree, m - 1)`` through the ordered markers (interpolating, ``s=0``) with
     chord-length parameters; each gap between markers is sampled ``samples_per_gap`` times at
-    equal parameter steps. Repeated markers (within 1e-6 px) count once.
+    equal parameter steps. Repeated markers (within 1e-6 px) count once. ``straightest_ends``:
+    at each end of the ordering path, of the leaves hanging from the next-to-last marker the one
+    turning least from the path's direction ends it (not the farthest).
 
     Raises ValueError("fewer than 2 markers") when fewer than two distinct markers remain,
     and ValueError for a bad ``samples_per_gap`` or ``degree``.
@@ -187,7 +213,7 @@ def fit_wire(
     if len(pts) < 2:
         raise ValueError("fewer than 2 markers")
     xy = pts.tolist()
-    path = _longest_tree_path(pts) if len(pts) > 2 else [0, 1]
+    path = _longest_tree_path(pts, straightest_ends=straightest_ends) if len(pts) > 2 else [0, 1]
     path = path[:1] + [j for i, j in zip(path, path[1:])
                        if max(abs(xy[j][0] - xy[i][0]), abs(xy[j][1] - xy[i][1])) > 1e-6]
     if len(path) < 2:
