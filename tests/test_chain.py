@@ -273,10 +273,11 @@ def test_detrended_refinement_moves_the_grouped_markers_and_reruns_only_from_gro
     frame = tube_frame()
     chain = Chain()
     plain = chain.run(frame)
-    refine = {"grouping.refine": "detrended_centroid", "grouping.refine_radius_px": 1.5, "grouping.refine_ring_px": 4.0}
+    refine = {"grouping.refine": "detrended_centroid", "grouping.refine_radius_px": 1.5,
+              "grouping.refine_ring_width_px": 2.0}
     moved = chain.run(frame, params=chain.params.replace(refine))
     assert {"mask", "blobs", "dog"} <= moved.cached and "grouping" not in moved.cached
-    expected = detrended_centroid(frame, plain.markers.xy, lumen=plain.mask, radius_px=1.5, ring_px=4.0)
+    expected = detrended_centroid(frame, plain.markers.xy, lumen=plain.mask, radius_px=1.5, ring_width_px=2.0).xy
     assert np.allclose(moved.markers.xy, expected[np.lexsort((expected[:, 0], expected[:, 1]))])
     assert not np.array_equal(moved.markers.xy, plain.markers.xy)
     hit, real = _matched(moved.markers.xy, DOTS, 0.3)
@@ -310,3 +311,21 @@ def test_wire_ends_parameter_reaches_the_wire_stage():
     assert {"grouping", "mask"} <= straightest.cached and "wire" not in straightest.cached
     hit, real = _matched(straightest.detected_xy, wire_dots, 1.0)
     assert hit.all() and real.all()
+
+
+def test_refinement_drops_markers_on_dark_lines_when_asked():
+    # the tube's dots and a short dark streak across the lumen that the blob stage takes for a marker
+    frame = tube_frame().astype(np.float32)
+    y0 = 120
+    x0 = _centre_x(y0)
+    frame[y0, int(x0) - 3:int(x0) + 4] -= 90
+    frame = np.clip(frame, 0, 255).astype(np.uint8)
+    base = Params.defaults().replace({"grouping.refine": "detrended_centroid", "blobs.min_inertia": 0.0,
+                                      "blobs.min_circularity": 0.1, "blobs.min_convexity": 0.1})
+    kept = Chain(base).run(frame)
+    streak = [i for i, (x, y) in enumerate(kept.markers.xy) if abs(y - y0) < 1.5]
+    assert streak, "the streak is a candidate marker"
+    dropped = Chain(base.replace({"grouping.refine_min_roundness": 0.4})).run(frame)
+    assert not any(abs(y - y0) < 1.5 for _, y in dropped.markers.xy)
+    hit, _ = _matched(dropped.markers.xy, DOTS, 0.5)
+    assert hit.all()

@@ -6,7 +6,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from utmr.pipeline.grouping import Markers, distance_mm_to_px, group_candidates
+from utmr.pipeline.grouping import Markers, distance_mm_to_px, group_candidates, merge_close
 from utmr.pipeline.markers import Candidates
 
 
@@ -117,3 +117,15 @@ def test_a_long_chain_is_one_marker():
     markers = group_candidates(cands(xy), distance_px=1.0)
     assert markers.count.tolist() == [40]
     assert markers.xy.tolist() == [[19.5, 0.0]]
+
+
+def test_markers_that_came_together_are_merged_and_others_left_alone():
+    apart = Markers(xy=np.array([[10.0, 10.0], [30.0, 10.0]]), score=np.array([0.5, 0.7]),
+                    count=np.array([2, 1]), size_px=np.array([3.0, 4.0]))
+    assert merge_close(apart, distance_px=4.0) is apart
+    close = Markers(xy=np.array([[10.0, 10.0], [11.0, 10.0], [30.0, 10.0]]), score=np.array([1.0, 3.0, 0.7]),
+                    count=np.array([2, 1, 1]), size_px=np.array([3.0, 5.0, 4.0]))
+    merged = merge_close(close, distance_px=4.0)
+    assert np.allclose(merged.xy, [[10.75, 10.0], [30.0, 10.0]])
+    assert merged.score.tolist() == [3.0, 0.7] and merged.count.tolist() == [3, 1]
+    assert np.allclose(merged.size_px, [4.5, 4.0])

@@ -23,10 +23,15 @@ def darkest_pixel(image, x, y, reach=3):
     return np.array([XX.flat[index], YY.flat[index]])
 
 
+def place(image, start, lumen=None, **kwargs):
+    """The positions :func:`detrended_centroid` gives (a lumen of the whole frame by default)."""
+    lumen = np.ones(SHAPE, bool) if lumen is None else lumen
+    return detrended_centroid(image, np.asarray(start, float), lumen=lumen, **kwargs).xy
+
+
 @pytest.mark.parametrize("x, y", [(30.0, 20.0), (30.3, 20.6), (31.7, 23.2)])
 def test_finds_a_void_on_a_flat_lumen(x, y):
-    start = np.array([[round(x) + 0.4, round(y) - 0.4]])
-    found = detrended_centroid(void_frame(x, y), start, lumen=np.ones(SHAPE, bool))
+    found = place(void_frame(x, y), [[round(x) + 0.4, round(y) - 0.4]])
     assert np.hypot(*(found[0] - (x, y))) < 0.08
 
 
@@ -35,9 +40,9 @@ def test_a_sloping_lumen_does_not_pull_the_void_downhill():
     x, y = 30.3, 20.6
     image = void_frame(x, y, slope_x=40.0)
     assert darkest_pixel(image, x, y)[0] <= 28
-    found = detrended_centroid(image, np.array([[29.0, 21.0]]), lumen=np.ones(SHAPE, bool))
+    found = place(image, [[29.0, 21.0]])
     assert np.hypot(*(found[0] - (x, y))) < 0.1
-    flat = detrended_centroid(void_frame(x, y), np.array([[29.0, 21.0]]), lumen=np.ones(SHAPE, bool))
+    flat = place(void_frame(x, y), [[29.0, 21.0]])
     assert np.allclose(found, flat, atol=0.02), "a plane under the void changes nothing"
 
 
@@ -47,9 +52,9 @@ def test_dark_pixels_outside_the_lumen_do_not_count():
     image[:, 33:] = 0.0  # dark wall and background from 3 px right of the void
     lumen = np.ones(SHAPE, bool)
     lumen[:, 33:] = False
-    found = detrended_centroid(image, np.array([[30.4, 20.3]]), lumen=lumen)
+    found = place(image, [[30.4, 20.3]], lumen)
     assert np.hypot(*(found[0] - (x, y))) < 0.1
-    spoiled = detrended_centroid(image, np.array([[30.4, 20.3]]), lumen=np.ones(SHAPE, bool))
+    spoiled = place(image, [[30.4, 20.3]])
     assert np.hypot(*(spoiled[0] - (x, y))) > 0.3, "counted as lumen, the dark beyond tilts the plane"
 
 
@@ -59,13 +64,24 @@ def test_markers_without_enough_lumen_around_them_stay():
     lumen[19:22, 29:32] = True  # the void's own pixels only: no ring to fit a plane to
     assert (lumen & (np.hypot(XX - 30, YY - 20) > 2.0)).sum() < MIN_RING_PX
     start = np.array([[30.4, 20.3], [5.0, 5.0]])
-    assert np.array_equal(detrended_centroid(image, start, lumen=lumen), start)
+    placed = detrended_centroid(image, start, lumen=lumen)
+    assert np.array_equal(placed.xy, start) and np.isnan(placed.roundness).all()
 
 
-def test_flat_patches_and_frame_corners_leave_markers_in_place():
-    flat = np.full(SHAPE, 120.0)
-    start = np.array([[10.2, 10.7], [0.0, 0.0], [63.0, 47.0]])
-    assert np.array_equal(detrended_centroid(flat, start, lumen=np.ones(SHAPE, bool)), start)
+def test_flat_patches_leave_markers_in_place():
+    start = np.array([[10.2, 10.7], [40.0, 30.0]])
+    assert np.array_equal(place(np.full(SHAPE, 120.0), start), start)
+
+
+@pytest.mark.parametrize("x, y", [(1.3, 20.4), (62.2, 46.1)])
+def test_voids_at_the_frame_border_are_found(x, y):
+    found = place(void_frame(x, y), [[x + 0.4, y - 0.3]])
+    assert np.hypot(*(found[0] - (x, y))) < 0.25
+
+
+def test_a_marker_beyond_the_frame_stays_finite_and_within_the_drift_limit():
+    found = place(void_frame(1.0, 20.0), [[-3.0, 20.0]])
+    assert np.isfinite(found).all() and np.all(np.abs(found - (-3.0, 20.0)) <= MAX_DRIFT_PX + 1e-9)
 
 
 def test_each_marker_moves_to_its_own_void_and_input_is_not_changed():
@@ -73,24 +89,36 @@ def test_each_marker_moves_to_its_own_void_and_input_is_not_changed():
     image = sum(void_frame(x, y, level=0.0) for x, y in voids) + 200.0
     start = np.array([[12.8, 10.2], [40.0, 30.5], [52.5, 12.0]])
     before = start.copy()
-    found = detrended_centroid(image, start, lumen=np.ones(SHAPE, bool))
+    found = place(image, start)
     assert np.array_equal(start, before)
     assert np.all(np.hypot(*(found - np.array(voids)).T) < 0.08)
 
 
-def test_empty_input_and_bad_arguments():
-    lumen = np.ones(SHAPE, bool)
-    assert detrended_centroid(np.zeros(SHAPE), np.zeros((0, 2)), lumen=lumen).shape == (0, 2)
-    with pytest.raises(ValueError, match="radius_px < ring_px"):
-        detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen, radius_px=4.0, ring_px=4.0)
-    with pytest.raises(ValueError, match="one shape"):
-        detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen[:10])
-
-
 def test_a_marker_moves_at_most_the_drift_limit():
     # a marker 3 px from the only void in reach: it heads for it but stops MAX_DRIFT_PX away
-    image = void_frame(33.0, 20.0, depth=120.0, sigma=1.2)
-    found = detrended_centroid(image, np.array([[30.0, 20.0]]), lumen=np.ones(SHAPE, bool), radius_px=1.5,
-                               ring_px=4.0)
+    found = place(void_frame(33.0, 20.0, depth=120.0, sigma=1.2), [[30.0, 20.0]])
     assert found[0, 0] > 30.5 and found[0, 0] <= 30.0 + MAX_DRIFT_PX + 1e-9
     assert abs(found[0, 1] - 20.0) < 0.05
+
+
+def test_roundness_tells_a_void_from_a_dark_line():
+    void = detrended_centroid(void_frame(30.3, 20.6), np.array([[30.0, 21.0]]), lumen=np.ones(SHAPE, bool))
+    assert void.roundness[0] > 0.8
+    # the lumen from x = 29.5 px on, its first column darkened along the wall (a dark wall line)
+    lumen = XX >= 29.5
+    wall = np.where(lumen, 200.0, 30.0) - 80.0 * np.exp(-((XX - 29.5) ** 2) / (2 * 0.8**2))
+    streak = detrended_centroid(wall, np.array([[30.6, 21.0]]), lumen=lumen)
+    assert streak.roundness[0] < 0.1
+    assert abs(streak.xy[0, 0] - 30.0) < 0.05, "the weights lie in the lumen's first column"
+
+
+def test_empty_input_and_bad_arguments():
+    lumen = np.ones(SHAPE, bool)
+    empty = detrended_centroid(np.zeros(SHAPE), np.zeros((0, 2)), lumen=lumen)
+    assert empty.xy.shape == (0, 2) and empty.roundness.shape == (0,)
+    with pytest.raises(ValueError, match="ring_width_px >= 1"):
+        detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen, ring_width_px=0.5)
+    with pytest.raises(ValueError, match="radius_px > 0"):
+        detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen, radius_px=0.0)
+    with pytest.raises(ValueError, match="one shape"):
+        detrended_centroid(np.zeros(SHAPE), np.zeros((1, 2)), lumen=lumen[:10])

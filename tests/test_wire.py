@@ -152,3 +152,11 @@ def test_the_straightest_leaf_ends_the_wire_not_the_farthest():
     straightest = fit_wire(pts, marker_size=size, straightest_ends=True)
     assert straightest.order.tolist() == [0, 1, 2, 3, 4, 5]
     assert fit_wire(wire, marker_size=size[:5], straightest_ends=True).order.tolist() == [0, 1, 2, 3, 4]
+
+
+def test_straightest_ends_ignore_repeated_markers():
+    repeated_last = [[0, 0], [10, 0], [20, 0], [30, 0], [30, 0], [41, 3]]
+    repeated_inner = [[0, 0], [10, 0], [20, 0], [20, 0], [22, -9], [30, 0.5]]
+    for pts in (repeated_last, repeated_inner):
+        assert fit_wire(pts, straightest_ends=True).order.tolist() == fit_wire(pts).order.tolist()
+        assert len(fit_wire(pts, straightest_ends=True).markers_xy) == len(pts) - 1 - (pts is repeated_inner)

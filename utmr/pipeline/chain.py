@@ -399,9 +399,11 @@ class Chain:
         found = grouping.group_candidates(cands, distance_px=distance_px)
         m = outs["mask"].value
         if s["refine"] == "detrended_centroid" and len(found.xy) and m.lumen is not None:
-            xy = subpixel.detrended_centroid(outs["input"].value, found.xy, lumen=m.lumen,
-                                             radius_px=s["refine_radius_px"], ring_px=s["refine_ring_px"])
-            found = found.moved_to(xy)
+            placed = subpixel.detrended_centroid(outs["input"].value, found.xy, lumen=m.lumen,
+                                                 radius_px=s["refine_radius_px"],
+                                                 ring_width_px=s["refine_ring_width_px"])
+            keep = ~(placed.roundness < s["refine_min_roundness"])  # NaN: not placed, kept
+            found = grouping.merge_close(found.subset(keep).moved_to(placed.xy[keep]), distance_px=distance_px)
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod

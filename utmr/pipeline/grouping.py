@@ -39,6 +39,12 @@ class Markers:
         size = None if self.size_px is None else self.size_px[order]
         return Markers(xy=xy[order], score=self.score[order], count=self.count[order], size_px=size)
 
+    def subset(self, keep: np.ndarray) -> Markers:
+        """The markers where ``keep`` ((m,) bool) is true, in their order."""
+        keep = np.asarray(keep, bool)
+        size = None if self.size_px is None else self.size_px[keep]
+        return Markers(xy=self.xy[keep], score=self.score[keep], count=self.count[keep], size_px=size)
+
     @staticmethod
     def empty() -> Markers:
         """No markers."""
@@ -141,15 +147,35 @@ def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     score = candidates.score[order]
     size = candidates.size_px[order]
     labels, m = _labels(xy, float(distance_px))
+    return _merged(xy, score, np.ones(n, int), size, labels, m)
+
+
+def merge_close(markers: Markers, *, distance_px: float) -> Markers:
+    """``markers`` with those that came within ``distance_px`` (px) of each other (single
+    linkage, as :func:`group_candidates`) merged: score-weighted centroid, highest score,
+    summed counts, score-weighted size. Markers that stay apart are returned as they are."""
+    if len(markers) < 2:
+        return markers
+    labels, m = _labels(markers.xy, float(distance_px))
+    if m == len(markers):
+        return markers
+    size = markers.size_px if markers.size_px is not None else np.full(len(markers), np.nan)
+    return _merged(markers.xy, markers.score, markers.count, size, labels, m)
+
+
+def _merged(xy: np.ndarray, score: np.ndarray, count: np.ndarray, size: np.ndarray, labels: np.ndarray,
+            m: int) -> Markers:
+    """The ``m`` markers of the groups ``labels`` of points ``xy`` with ``score``, ``count`` and
+    ``size``, sorted by y then x."""
     weight = np.maximum(score, 1e-6)
     wsum = np.bincount(labels, weight, m)
     cx = np.bincount(labels, weight * xy[:, 0], m) / wsum
     cy = np.bincount(labels, weight * xy[:, 1], m) / wsum
     best = np.full(m, -np.inf)
     np.maximum.at(best, labels, score)
-    count = np.bincount(labels, minlength=m)
+    total = np.bincount(labels, count, m).astype(int)
     msize = np.bincount(labels, weight * size, m) / wsum
     out = np.lexsort((cx, cy))
     return Markers(
-        xy=np.column_stack([cx, cy])[out], score=best[out], count=count[out], size_px=msize[out]
+        xy=np.column_stack([cx, cy])[out], score=best[out], count=total[out], size_px=msize[out]
     )

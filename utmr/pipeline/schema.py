@@ -516,13 +516,16 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Then move each marker: none, or to its void's dark centroid in the input frame "
                       "over a plane fitted to the lumen around it (not pulled towards the wall where the "
                       "lumen's signal slopes down to it)."),
-               _p("refine_radius_px", "float", 1.5, 0.5, 4.0, 0.1, unit="px", required=False,
-                 help="Refinement: the void's pixels within this distance of the marker form the centroid."),
-               _p("refine_ring_px", "float", 4.0, 1.5, 8.0, 0.1, unit="px", required=False,
-                 help="Refinement: the plane is fitted to the lumen beyond the radius + 0.5 px, out to "
-                      "this distance; must exceed the radius."),
-           ],
-           ordered=(("refine_radius_px", "refine_ring_px"),), strict_order=True),
+               _p("refine_radius_px", "float", 1.5, 1.0, 4.0, 0.1, unit="px", required=False,
+                 help="Refinement: the void's pixels within this distance of the marker (plus a 0.5 px "
+                      "soft edge) form the centroid."),
+               _p("refine_ring_width_px", "float", 2.2, 1.0, 6.0, 0.1, unit="px", required=False,
+                 help="Refinement: the plane is fitted to the lumen in a ring this wide beyond the "
+                      "centroid's disc."),
+               _p("refine_min_roundness", "float", 0.0, 0.0, 1.0, 0.05, required=False,
+                 help="Refinement: markers whose dark weights are less round than this (smaller over "
+                      "larger second moment; a dark wall line is near 0) are dropped; 0 keeps all."),
+           ]),
     _stage("wire", "Wire",
            "Keeps the markers of the main chain, orders them along the wire from the tip and fits "
            "a spline through them.",

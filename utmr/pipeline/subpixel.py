@@ -12,6 +12,7 @@ Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel a
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -59,36 +60,51 @@ def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
     return np.sqrt(dx * dx + dy * dy)
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Markers placed by :func:`detrended_centroid`: ``xy`` (m, 2) [x, y] px and ``roundness``
+    (m,) of the dark weights that placed each one (smaller over larger principal second moment:
+    near 1 for a round void, near 0 for a dark line such as the wall; NaN for a marker that
+    kept its position)."""
+
+    xy: np.ndarray
+    roundness: np.ndarray
+
+
 def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, radius_px: float = 1.5,
-                       ring_px: float = 4.0) -> np.ndarray:
+                       ring_width_px: float = 2.2) -> Placement:
     """Markers ``xy`` ((m, 2) [x, y] px) moved to their voids' detrended dark centroids in
     ``image`` (2-D, any numeric type).
 
     Per marker, a plane ``a + b x + c y`` is fitted by least squares to the ``lumen`` (2-D
-    bool, same shape) pixels whose centres lie more than ``radius_px`` + 0.5 px and at most
-    ``ring_px`` px from the marker; then, :data:`ITERATIONS` times (each time around the last
-    result), the marker moves to the centroid of the lumen pixels around it, each weighted by
-    how far the image lies below the plane there (pixels above it weigh nothing) times a disc
-    of radius ``radius_px`` px with a 1 px soft edge (full weight within ``radius_px`` - 0.5 px,
-    none beyond ``radius_px`` + 0.5 px). A marker moves at most :data:`MAX_DRIFT_PX` px along
-    each axis, and keeps its position when its ring holds fewer than :data:`MIN_RING_PX` lumen
-    pixels or nothing in reach lies below the plane. Pixels beyond the frame count as outside
-    the lumen. Returns a new (m, 2) float64 array.
+    bool, same shape) pixels in a ring around it: centres more than ``radius_px`` + 0.5 px and
+    at most ``radius_px`` + 0.5 + ``ring_width_px`` px from the marker. Then,
+    :data:`ITERATIONS` times (each time around the last result), the marker moves to the
+    centroid of the lumen pixels around it, each weighted by how far the image lies below the
+    plane there (pixels above it weigh nothing) times a disc of radius ``radius_px`` px with a
+    1 px soft edge (full weight within ``radius_px`` - 0.5 px, none beyond ``radius_px`` + 0.5
+    px). A marker moves at most :data:`MAX_DRIFT_PX` px along each axis from where it was, and
+    keeps its position when its ring holds fewer than :data:`MIN_RING_PX` lumen pixels or
+    nothing in reach lies below the plane. Pixels beyond the frame count as outside the lumen.
+    Returns the new positions (float64) with the roundness of the weights of the last pass
+    (:class:`Placement`).
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     image = np.asarray(image)
     lumen = np.asarray(lumen, dtype=bool)
     if image.ndim != 2 or lumen.shape != image.shape:
         raise ValueError(f"image {image.shape} and lumen {lumen.shape} must be 2-D and of one shape")
-    if not 0.0 < radius_px < ring_px:
-        raise ValueError(f"need 0 < radius_px < ring_px, got {radius_px} and {ring_px} px")
+    if not (radius_px > 0.0 and ring_width_px >= 1.0):
+        raise ValueError(f"need radius_px > 0 and ring_width_px >= 1, got {radius_px} and {ring_width_px} px")
+    ring_px = radius_px + 0.5 + ring_width_px
     if len(xy) == 0:
-        return xy.copy()
-    reach = int(np.ceil(max(ring_px, radius_px + 0.5 + MAX_DRIFT_PX)))
+        return Placement(xy.copy(), np.zeros(0))
+    reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
     offsets, basis, products = _geometry(reach)
     pixel = np.rint(xy).astype(int)
     values, inside = _patches(image, lumen, pixel, reach)
-    here = xy - pixel  # each marker relative to its patch's centre pixel, px
+    start = xy - pixel  # each marker relative to its patch's centre pixel, px
+    here = start.copy()
     r = _distances(offsets, here)
     ring = (inside & (r > radius_px + 0.5) & (r <= ring_px)).astype(np.float64)
     normal = (ring @ products).reshape(-1, 3, 3) + RIDGE * np.eye(3)
@@ -105,4 +121,23 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         if not move.any():
             break
         here[move] = ((weight @ offsets) / np.where(move, total, 1.0)[:, None])[move]
-    return xy + np.clip(here - (xy - pixel), -MAX_DRIFT_PX, MAX_DRIFT_PX)
+        np.clip(here, start - MAX_DRIFT_PX, start + MAX_DRIFT_PX, out=here)
+    placed = pixel + here
+    roundness = np.full(len(xy), np.nan)
+    if move.any():
+        roundness[move] = _roundness(weight[move], offsets, here[move])
+    return Placement(placed, roundness)
+
+
+def _roundness(weight: np.ndarray, offsets: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """The smaller over the larger principal second moment of each row of ``weight`` (m, k)
+    spread over ``offsets`` (k, 2) about ``centre`` (m, 2): 1 for a round spot, 0 for a line."""
+    total = weight.sum(axis=1)
+    dx = offsets[:, 0] - centre[:, 0, None]
+    dy = offsets[:, 1] - centre[:, 1, None]
+    xx = (weight * dx * dx).sum(axis=1) / total
+    yy = (weight * dy * dy).sum(axis=1) / total
+    xy = (weight * dx * dy).sum(axis=1) / total
+    half_trace = 0.5 * (xx + yy)
+    spread = np.sqrt(np.maximum(half_trace**2 - (xx * yy - xy * xy), 0.0))
+    return (half_trace - spread) / np.maximum(half_trace + spread, 1e-12)

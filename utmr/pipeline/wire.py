@@ -40,6 +40,7 @@ SIZE_RATIO = 1.2
 MAX_AHEAD_OF_TIP = 2
 SCORE_MARGIN = 0.1
 BORDER_MARGIN_PX = 1.0
+DUPLICATE_PX = 1e-6  # markers closer than this along both axes are one
 
 
 @dataclass(frozen=True)
@@ -131,12 +132,15 @@ def _longest_tree_path(points: np.ndarray, *, straightest_ends: bool = False) ->
 def _straighten_end(path: list[int], neighbours: list[list[int]], xy: list[list[float]]) -> list[int]:
     """``path`` (at least 3 points) with its last point replaced by the tree leaf hanging from
     the next-to-last point whose step turns least from the step before it: a wire runs on
-    smoothly, so of two leaves at the end the farther one off to the side is the false one."""
+    smoothly, so of two leaves at the end the farther one off to the side is the false one.
+    Leaves on the next-to-last point itself (repeats, within :data:`DUPLICATE_PX`) do not
+    count, and a path whose last step is such a repeat is left as it is."""
     before, last = path[-3], path[-2]
-    leaves = [j for j in neighbours[last] if len(neighbours[j]) == 1 and j != before]
-    if len(leaves) < 2:
-        return path
     ax, ay = xy[last][0] - xy[before][0], xy[last][1] - xy[before][1]
+    leaves = [j for j in neighbours[last] if len(neighbours[j]) == 1 and j != before
+              and max(abs(xy[j][0] - xy[last][0]), abs(xy[j][1] - xy[last][1])) > DUPLICATE_PX]
+    if len(leaves) < 2 or max(abs(ax), abs(ay)) <= DUPLICATE_PX:
+        return path
 
     def turn(j: int) -> float:
         bx, by = xy[j][0] - xy[last][0], xy[j][1] - xy[last][1]
@@ -215,7 +219,7 @@ def fit_wire(
     xy = pts.tolist()
     path = _longest_tree_path(pts, straightest_ends=straightest_ends) if len(pts) > 2 else [0, 1]
     path = path[:1] + [j for i, j in zip(path, path[1:])
-                       if max(abs(xy[j][0] - xy[i][0]), abs(xy[j][1] - xy[i][1])) > 1e-6]
+                       if max(abs(xy[j][0] - xy[i][0]), abs(xy[j][1] - xy[i][1])) > DUPLICATE_PX]
     if len(path) < 2:
         raise ValueError("fewer than 2 markers")
     size = None if marker_size is None else np.asarray(marker_size, np.float64).reshape(-1).tolist()
