@@ -33,6 +33,7 @@ import numpy as np
 
 from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, refine_dark_centroid
 from utmr.pipeline.vessel_mask import grow_into_bright
+from utmr.pipeline.windows import square_offsets
 
 DOG_SOURCE = -2
 """``Candidates.source`` value of a candidate found by :func:`detect_dog`."""
@@ -302,13 +303,10 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
 def _gaussian_window(sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The square of half-side ``ceil(4 * sigma_px)`` px, row by row: offsets dy, dx (int) and
     the Gaussian weights (``sigma_px``) summing to 1. Cached; read-only."""
-    radius = int(np.ceil(4.0 * sigma_px))
-    d = np.arange(-radius, radius + 1)
-    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    dx, dy = square_offsets(int(np.ceil(4.0 * sigma_px)))[:2]
     g = np.exp(-(dx * dx + dy * dy) / (2.0 * sigma_px * sigma_px))
     g /= g.sum()
-    for a in (dy, dx, g):
-        a.flags.writeable = False
+    g.flags.writeable = False
     return dy, dx, g
 
 
@@ -316,11 +314,10 @@ def _gaussian_window(sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 def _void_window() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The square of half-side :data:`VOID_REACH_PX` px, row by row: offsets dy, dx (int), the
     pixels within that reach and those within 1.5 px (bool). Cached; read-only."""
-    d = np.arange(-VOID_REACH_PX, VOID_REACH_PX + 1)
-    dy, dx = np.repeat(d, len(d)), np.tile(d, len(d))
+    dx, dy = square_offsets(VOID_REACH_PX)[:2]
     r2 = dx * dx + dy * dy
     out = (dy, dx, r2 <= VOID_REACH_PX * VOID_REACH_PX, r2 <= 2)
-    for a in out:
+    for a in out[2:]:
         a.flags.writeable = False
     return out
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from utmr.atomic import atomic_write_bytes, refuse_existing
 from utmr.errors import UtmrError
+from utmr.pipeline.windows import square_indices, square_offsets
 
 BLOB_SOURCE = -1
 """``Candidates.source`` value of a candidate found by :func:`detect_blobs`."""
@@ -269,40 +270,14 @@ def match_templates(
     return out
 
 
-@functools.lru_cache(maxsize=16)
-def _square_offsets(radius: int) -> tuple[np.ndarray, ...]:
-    """Offsets of every pixel in the square of half-side ``radius``, row by row: dx, dy (int,
-    for flat indices), dx, dy as float64, and the float64 matrix (pixels, 2) of [dx, dy]
-    (read-only)."""
-    d = np.arange(-radius, radius + 1)
-    dx = np.tile(d, len(d))
-    dy = np.repeat(d, len(d))
-    out = (dx, dy, dx.astype(np.float64), dy.astype(np.float64), np.column_stack([dx, dy]).astype(np.float64))
-    for a in out:
-        a.flags.writeable = False
-    return out
-
-
-def _square_indices(shape, start: np.ndarray, half: int) -> np.ndarray:
-    """Flat indices (n, pixels) into an image of ``shape`` of the square of half-side ``half``
-    around each (int) ``start`` [x, y], clamped to the image near its border."""
-    h, w = shape
-    dx, dy = _square_offsets(half)[:2]
-    sx, sy = start.T
-    (lo_x, lo_y), (hi_x, hi_y) = start.min(axis=0), start.max(axis=0)
-    if lo_x >= half and lo_y >= half and hi_x < w - half and hi_y < h - half:
-        return (sy * w + sx)[:, None] + (dy * w + dx)
-    return np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
-
-
 def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarray | None, iterations: int):
     """Work of :func:`refine_dark_centroid`; also returns the fraction of lumen pixels in
     each void's ring (1 without a mask). Every pixel of a square around each start is read
     at once (n voids x the square's pixels); sums over it are reductions and matrix products."""
     half = int(np.ceil(radius.max() + 3.5)) + 2
-    fdx, fdy, fd = _square_offsets(half)[2:]
+    fdx, fdy, fd = square_offsets(half)[2:]
     start = np.floor(xy + 0.5)
-    flat = _square_indices(img.shape, start.astype(np.intp), half)
+    flat = square_indices(img.shape, start.astype(np.intp), half)
     vals = img.ravel()[flat].astype(np.float64)
     off = start - xy  # offset of the start pixel from the point
     fx = off[:, :1] + fdx

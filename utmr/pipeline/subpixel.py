@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from utmr.pipeline.windows import square_in_frame, square_indices, square_offsets
+
 ITERATIONS = 3  # the centroid's window is re-centred on each estimate in turn
 RIDGE = 1e-6  # added to the normal equations' diagonal: a ring on one line still gives a plane
 MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding errors do not)
@@ -24,32 +26,24 @@ MAX_DRIFT_PX = 2  # a marker moves at most this far (px, along x and along y) fr
 
 
 @functools.lru_cache(maxsize=8)
-def _geometry(reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per pixel of a ``2 reach + 1`` px square, row by row: its ``[x, y]`` offset from the
-    centre pixel (k, 2, px), the plane's terms ``(1, x, y)`` (k, 3) and their pairwise products
-    (k, 9)."""
-    oy, ox = (a.ravel().astype(np.float64) for a in np.mgrid[-reach:reach + 1, -reach:reach + 1])
-    offsets = np.column_stack([ox, oy])
-    basis = np.column_stack([np.ones_like(ox), ox, oy])
-    products = (basis[:, :, None] * basis[:, None, :]).reshape(len(ox), 9)
-    for array in (offsets, basis, products):
+def _plane_terms(reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel of the square of half-side ``reach`` (:func:`square_offsets` order): the
+    plane's terms ``(1, x, y)`` (k, 3) and their pairwise products (k, 9), read-only."""
+    dx, dy = square_offsets(reach)[2:4]
+    basis = np.column_stack([np.ones_like(dx), dx, dy])
+    products = (basis[:, :, None] * basis[:, None, :]).reshape(len(dx), 9)
+    for array in (basis, products):
         array.flags.writeable = False
-    return offsets, basis, products
+    return basis, products
 
 
 def _patches(image: np.ndarray, lumen: np.ndarray, pixel: np.ndarray, reach: int):
-    """The ``2 reach + 1`` px squares of ``image`` (as float64; the edge repeated beyond the
-    frame) and of ``lumen`` (False beyond the frame) centred on ``pixel`` ((m, 2) [x, y]),
-    each flattened row by row to (m, k)."""
-    rows, cols = image.shape
-    grid = np.arange(-reach, reach + 1)
-    r = pixel[:, 1, None] + grid
-    c = pixel[:, 0, None] + grid
-    in_frame = ((r >= 0) & (r < rows))[:, :, None] & ((c >= 0) & (c < cols))[:, None, :]
-    r = np.minimum(np.maximum(r, 0), rows - 1)[:, :, None]
-    c = np.minimum(np.maximum(c, 0), cols - 1)[:, None, :]
-    m = len(pixel)
-    return image[r, c].reshape(m, -1).astype(np.float64), (lumen[r, c] & in_frame).reshape(m, -1)
+    """The squares of half-side ``reach`` of ``image`` (as float64; the edge repeated beyond
+    the frame) and of ``lumen`` (False beyond the frame) centred on ``pixel`` ((m, 2) int
+    [x, y]), each flattened row by row to (m, k)."""
+    flat = square_indices(image.shape, pixel, reach)
+    inside = np.take(lumen.ravel(), flat) & square_in_frame(image.shape, pixel, reach)
+    return np.take(image.ravel(), flat).astype(np.float64), inside
 
 
 def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
@@ -100,7 +94,8 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     if len(xy) == 0:
         return Placement(xy.copy(), np.zeros(0))
     reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
-    offsets, basis, products = _geometry(reach)
+    offsets = square_offsets(reach)[4]
+    basis, products = _plane_terms(reach)
     pixel = np.rint(xy).astype(int)
     values, inside = _patches(image, lumen, pixel, reach)
     start = xy - pixel  # each marker relative to its patch's centre pixel, px
