@@ -131,5 +131,7 @@ def test_detect_scan_reports_progress_and_can_be_cancelled():
 def test_bench_prints_a_table_for_a_scan(png_scan, preset, capsys):
     assert main(["bench", str(png_scan), "--params", str(preset), "--frames", "2", "--repeat", "1", "--render"]) == 0
     out = capsys.readouterr().out
-    for word in ("slicing", "filter", "risk", "total per frame", "display images", "median ms"):
+    for word in ("slicing", "filter", "risk", "total per frame", "display images", "median ms", "yardstick"):
         assert word in out
+    ratio = float(out.split("total / yardstick")[1].split()[0])
+    assert ratio > 0

@@ -3,7 +3,9 @@
 Single-threaded (``cv2.setNumThreads(1)``), no cache (every stage runs on every frame), on the
 built-in phantom by default or on a scan. The first run is a warm-up and is not counted. Times
 are wall-clock, or with ``--cpu`` the thread's CPU time (steadier when other processes share
-the machine).
+the machine). Between the runs a fixed yardstick (:func:`yardstick_ms`) is timed the same way,
+and the total is also given in yardsticks: a figure that stays comparable between a busy and a
+quiet hour of a shared machine.
 """
 
 from __future__ import annotations
@@ -27,6 +29,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also time drawing every display image (the workbench's stage viewer)")
     parser.add_argument("--cpu", action="store_true",
                         help="time the thread's CPU time instead of wall-clock time (steadier on a shared machine)")
+
+
+YARDSTICK_SHAPE = (320, 320)
+YARDSTICK_REPEATS = 20
+
+
+def yardstick_ms(clock) -> float:
+    """Median time (ms, by ``clock``) of a fixed piece of work like the chain's: the forward
+    and inverse DFT of a 320 x 320 float32 image and its Gaussian blur (sigma 2 px), over
+    :data:`YARDSTICK_REPEATS` repeats, single-threaded as the caller set OpenCV."""
+    import cv2
+    import numpy as np
+
+    image = np.random.default_rng(0).random(YARDSTICK_SHAPE, dtype=np.float32)
+    times = []
+    for _ in range(YARDSTICK_REPEATS):
+        t0 = clock()
+        cv2.idft(cv2.dft(image, flags=cv2.DFT_COMPLEX_OUTPUT), flags=cv2.DFT_SCALE | cv2.DFT_REAL_OUTPUT)
+        cv2.GaussianBlur(image, (0, 0), 2.0)
+        times.append((clock() - t0) * 1000.0)
+    return float(np.median(times))
 
 
 def _stats(values) -> str:
@@ -71,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
     chain = Chain(params, cache=False, clock=clock)
     chain.run(frames[0], spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
     per_stage = {name: [] for name in STAGE_NAMES}
-    totals, renders = [], []
+    totals, renders, yardsticks = [], [], []
     for _ in range(args.repeat):
+        yardsticks.append(yardstick_ms(clock))
         for frame in frames:
             result = chain.run(frame, spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
             for name, ms in result.timings_ms.items():
@@ -91,6 +115,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<14}{'yes' if params.enabled(name) else 'no':>4} {_stats(per_stage[name])}")
     print(f"{'sum of stages':<18} {float(sum(np.median(v) for v in per_stage.values())):9.3f}")
     print(f"{'total per frame':<18} {_stats(totals)}")
+    yardstick = float(np.median(yardsticks))
+    print(f"{'yardstick':<18} {yardstick:9.3f}  (320 x 320 DFT + inverse + Gaussian blur, between the runs)")
+    print(f"{'total / yardstick':<18} {float(np.median(totals)) / yardstick:9.2f}")
     if renders:
         print(f"{'display images':<18} {_stats(renders)}")
     return 0
