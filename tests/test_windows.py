@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from utmr.pipeline.windows import square_in_frame, square_indices, square_offsets
+from utmr.pipeline.windows import square_in_frame, square_indices, square_offsets, square_window
 
 
 def test_offsets_run_row_by_row():
@@ -26,3 +26,11 @@ def test_in_frame_marks_the_clamped_pixels():
     assert inside[0].tolist() == [[False, False, False], [False, True, True], [False, True, True]]
     assert inside[1].tolist() == [[True, True, False], [True, True, False], [False, False, False]]
     assert inside[2].all()
+
+
+def test_square_window_says_which_pixels_are_inside_only_when_some_are_not():
+    flat, in_frame = square_window((5, 6), np.array([[2, 2]]), 1)
+    assert in_frame is None and np.array_equal(flat, square_indices((5, 6), np.array([[2, 2]]), 1))
+    flat, in_frame = square_window((5, 6), np.array([[0, 0], [2, 2]]), 1)
+    assert np.array_equal(in_frame, square_in_frame((5, 6), np.array([[0, 0], [2, 2]]), 1))
+    assert in_frame[1].all() and not in_frame[0].all()

@@ -16,34 +16,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from utmr.pipeline.windows import square_in_frame, square_indices, square_offsets
+from utmr.pipeline.windows import square_offsets, square_window
 
 ITERATIONS = 3  # the centroid's window is re-centred on each estimate in turn
 RIDGE = 1e-6  # added to the normal equations' diagonal: a ring on one line still gives a plane
 MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding errors do not)
 MIN_RING_PX = 6  # fewer lumen pixels than this in the ring: no plane, the marker stays
+CONVERGED_PX = 1e-3  # a pass that moves no marker farther than this (px) is the last
 MAX_DRIFT_PX = 2  # a marker moves at most this far (px, along x and along y) from where it was
 
 
 @functools.lru_cache(maxsize=8)
-def _plane_terms(reach: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel of the square of half-side ``reach`` (:func:`square_offsets` order): the
-    plane's terms ``(1, x, y)`` (k, 3) and their pairwise products (k, 9), read-only."""
+def _moment_terms(reach: int) -> np.ndarray:
+    """Per pixel of the square of half-side ``reach`` (:func:`square_offsets` order) the terms
+    ``(1, x, y, x^2, y^2, x y)`` (k, 6, px powers), read-only: one product with a row of weights
+    gives the weights' sum, first and second moments."""
     dx, dy = square_offsets(reach)[2:4]
-    basis = np.column_stack([np.ones_like(dx), dx, dy])
-    products = (basis[:, :, None] * basis[:, None, :]).reshape(len(dx), 9)
-    for array in (basis, products):
-        array.flags.writeable = False
-    return basis, products
+    terms = np.column_stack([np.ones_like(dx), dx, dy, dx * dx, dy * dy, dx * dy])
+    terms.flags.writeable = False
+    return terms
 
 
 def _patches(image: np.ndarray, lumen: np.ndarray, pixel: np.ndarray, reach: int):
     """The squares of half-side ``reach`` of ``image`` (as float64; the edge repeated beyond
     the frame) and of ``lumen`` (False beyond the frame) centred on ``pixel`` ((m, 2) int
     [x, y]), each flattened row by row to (m, k)."""
-    flat = square_indices(image.shape, pixel, reach)
-    inside = np.take(lumen.ravel(), flat) & square_in_frame(image.shape, pixel, reach)
+    flat, in_frame = square_window(image.shape, pixel, reach)
+    inside = np.take(lumen.ravel(), flat)
+    if in_frame is not None:
+        inside &= in_frame
     return np.take(image.ravel(), flat).astype(np.float64), inside
+
+
+def _plane_fit(moments: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Least-squares planes ``(a, b, c)`` (m, 3) from each ring's moments ``(n, Sx, Sy, Sxx,
+    Syy, Sxy)`` (m, 6) and sums ``(S v, S x v, S y v)`` (m, 3) of its values v: the symmetric
+    3 x 3 normal equations (with :data:`RIDGE` on the diagonal) solved by their adjugate."""
+    n, sx, sy, sxx, syy, sxy = (moments[:, i] for i in range(6))
+    n, sxx, syy = n + RIDGE, sxx + RIDGE, syy + RIDGE
+    c00, c01, c02 = sxx * syy - sxy * sxy, sy * sxy - sx * syy, sx * sxy - sxx * sy
+    c11, c12, c22 = n * syy - sy * sy, sx * sy - n * sxy, n * sxx - sx * sx
+    det = n * c00 + sx * c01 + sy * c02
+    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # no plane: level 0, nothing lies below it
+    r0, r1, r2 = rhs[:, 0], rhs[:, 1], rhs[:, 2]
+    return np.column_stack([c00 * r0 + c01 * r1 + c02 * r2, c01 * r0 + c11 * r1 + c12 * r2,
+                            c02 * r0 + c12 * r1 + c22 * r2]) / det[:, None]
 
 
 def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
@@ -95,44 +112,50 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         return Placement(xy.copy(), np.zeros(0))
     reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
     offsets = square_offsets(reach)[4]
-    basis, products = _plane_terms(reach)
+    terms = _moment_terms(reach)
+    basis = terms[:, :3]
     pixel = np.rint(xy).astype(int)
     values, inside = _patches(image, lumen, pixel, reach)
     start = xy - pixel  # each marker relative to its patch's centre pixel, px
+    low, high = start - MAX_DRIFT_PX, start + MAX_DRIFT_PX
     here = start.copy()
     r = _distances(offsets, here)
     ring = (inside & (r > radius_px + 0.5) & (r <= ring_px)).astype(np.float64)
-    normal = (ring @ products).reshape(-1, 3, 3) + RIDGE * np.eye(3)
-    fitted = ring.sum(axis=1) >= MIN_RING_PX
-    plane = np.linalg.solve(normal, ((ring * values) @ basis)[:, :, None])[:, :, 0]
+    ring_moments = ring @ terms
+    fitted = ring_moments[:, 0] >= MIN_RING_PX
+    plane = _plane_fit(ring_moments, (ring * values) @ basis)
     depth = np.where(inside, plane @ basis.T - values, 0.0)
     depth[depth <= MIN_DEPTH] = 0.0
+    moments = np.zeros((len(xy), 6))
     for step in range(ITERATIONS):
         if step:
             r = _distances(offsets, here)
         weight = depth * np.minimum(np.maximum(radius_px + 0.5 - r, 0.0), 1.0)  # disc, 1 px soft edge
-        total = weight.sum(axis=1)
-        move = fitted & (total > 0)
+        moments = weight @ terms
+        move = fitted & (moments[:, 0] > 0)
         if not move.any():
             break
-        here[move] = ((weight @ offsets) / np.where(move, total, 1.0)[:, None])[move]
-        np.clip(here, start - MAX_DRIFT_PX, start + MAX_DRIFT_PX, out=here)
+        total = np.where(move, moments[:, 0], 1.0)
+        new = np.where(move[:, None], moments[:, 1:3] / total[:, None], here)
+        new = np.minimum(np.maximum(new, low), high)
+        converged = np.abs(new - here).max() < CONVERGED_PX
+        here = new
+        if converged:
+            break
     placed = pixel + here
-    roundness = np.full(len(xy), np.nan)
-    if move.any():
-        roundness[move] = _roundness(weight[move], offsets, here[move])
-    return Placement(placed, roundness)
+    return Placement(placed, _roundness(moments, move))
 
 
-def _roundness(weight: np.ndarray, offsets: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """The smaller over the larger principal second moment of each row of ``weight`` (m, k)
-    spread over ``offsets`` (k, 2) about ``centre`` (m, 2): 1 for a round spot, 0 for a line."""
-    total = weight.sum(axis=1)
-    dx = offsets[:, 0] - centre[:, 0, None]
-    dy = offsets[:, 1] - centre[:, 1, None]
-    xx = (weight * dx * dx).sum(axis=1) / total
-    yy = (weight * dy * dy).sum(axis=1) / total
-    xy = (weight * dx * dy).sum(axis=1) / total
+def _roundness(moments: np.ndarray, placed: np.ndarray) -> np.ndarray:
+    """The smaller over the larger principal second moment about their centroid of weights with
+    the moments ``(S, Sx, Sy, Sxx, Syy, Sxy)`` (m, 6): 1 for a round spot, 0 for a line; NaN
+    where ``placed`` ((m,) bool) is false."""
+    total = np.where(placed, moments[:, 0], 1.0)
+    cx, cy = moments[:, 1] / total, moments[:, 2] / total
+    xx = moments[:, 3] / total - cx * cx
+    yy = moments[:, 4] / total - cy * cy
+    xy = moments[:, 5] / total - cx * cy
     half_trace = 0.5 * (xx + yy)
     spread = np.sqrt(np.maximum(half_trace**2 - (xx * yy - xy * xy), 0.0))
-    return (half_trace - spread) / np.maximum(half_trace + spread, 1e-12)
+    roundness = (half_trace - spread) / np.maximum(half_trace + spread, 1e-12)
+    return np.where(placed, np.clip(roundness, 0.0, 1.0), np.nan)

@@ -27,13 +27,20 @@ def square_offsets(radius: int) -> tuple[np.ndarray, ...]:
 def square_indices(shape, start: np.ndarray, half: int) -> np.ndarray:
     """Flat indices (n, pixels) into an image of ``shape`` of the square of half-side ``half``
     around each (int) ``start`` [x, y], clamped to the image near its border."""
+    return square_window(shape, start, half)[0]
+
+
+def square_window(shape, start: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`square_indices` and, when some square reaches beyond the image, which of its
+    pixels lie inside (:func:`square_in_frame`); None when every square lies inside."""
     h, w = shape
     dx, dy = square_offsets(half)[:2]
     sx, sy = start.T
     (lo_x, lo_y), (hi_x, hi_y) = start.min(axis=0), start.max(axis=0)
     if lo_x >= half and lo_y >= half and hi_x < w - half and hi_y < h - half:
-        return (sy * w + sx)[:, None] + (dy * w + dx)
-    return np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
+        return (sy * w + sx)[:, None] + (dy * w + dx), None
+    flat = np.minimum(np.maximum(sy[:, None] + dy, 0), h - 1) * w + np.minimum(np.maximum(sx[:, None] + dx, 0), w - 1)
+    return flat, square_in_frame(shape, start, half)
 
 
 def square_in_frame(shape, start: np.ndarray, half: int) -> np.ndarray:
