@@ -190,3 +190,20 @@ def test_output_problem_names_the_read_only_shared_data(kcl_series, tmp_path):
     assert output_problem(tmp_path / "new" / "deeper") is None
     (tmp_path / "file").write_text("x")
     assert "not a folder" in output_problem(tmp_path / "file")
+
+
+def test_a_read_that_ends_before_start_returns_still_shows_its_header(page, qtbot, tmp_path, monkeypatch):
+    # the worker thread may finish a tiny scan before the page's start call returns: its result
+    # must still reach the page
+    from utmr.gui import workers
+
+    start = workers.Task.start
+
+    def start_and_wait(task):
+        start(task)
+        task.wait()
+
+    monkeypatch.setattr(workers.Task, "start", start_and_wait)
+    page.set_source(_png_scan(tmp_path / "quick"))
+    qtbot.waitUntil(lambda: page.scan is not None and not page.busy(), timeout=WAIT_MS)
+    assert page.headerTable.rowCount() > 0

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable
+from typing import Any
 from pathlib import Path
 
 from PyQt5 import uic
@@ -144,8 +146,7 @@ class ConverterPage(QWidget):
         self.playButton.setEnabled(False)
         self.headerTable.setRowCount(0)
         self._start(Task(lambda progress, cancelled: read_scan(source, progress=progress, skip_bad_frames=True),
-                         "reading", self), f"Reading {source} ...")
-        self.task.succeeded.connect(self._read_done)
+                         "reading", self), f"Reading {source} ...", self._read_done)
 
     def _read_done(self, scan: Scan) -> None:
         self.scan = scan
@@ -218,8 +219,8 @@ class ConverterPage(QWidget):
             return convert_scan(scan, out, bits=bits, fps=fps, video=video, force=force,
                                 progress=progress, cancelled=cancelled)
 
-        self._start(Task(job, "conversion", self), f"Converting {scan.n_frames} frames to {out} ...")
-        self.task.succeeded.connect(self._convert_done)
+        self._start(Task(job, "conversion", self), f"Converting {scan.n_frames} frames to {out} ...",
+                    self._convert_done)
 
     def _convert_done(self, report) -> None:
         text = (f"Wrote {report.n_frames} PNG frames" + (f", {report.video}" if report.video else "")
@@ -248,8 +249,11 @@ class ConverterPage(QWidget):
         """True while a read or a conversion runs."""
         return self.task is not None
 
-    def _start(self, task: Task, text: str) -> None:
+    def _start(self, task: Task, text: str, on_success: Callable[[Any], None]) -> None:
+        """Run ``task`` with ``on_success`` for its result; every signal is connected before it
+        starts (a fast job could otherwise finish before its result has a receiver)."""
         self.task = task
+        task.succeeded.connect(on_success)
         self._status(text)
         self.progressBar.setValue(0)
         self.convertButton.setEnabled(False)
