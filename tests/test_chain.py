@@ -329,3 +329,6 @@ def test_refinement_drops_markers_on_dark_lines_when_asked():
     assert not any(abs(y - y0) < 1.5 for _, y in dropped.markers.xy)
     hit, _ = _matched(dropped.markers.xy, DOTS, 0.5)
     assert hit.all()
+    nothing_round = Chain(base.replace({"grouping.refine_min_roundness": 1.0})).run(frame)
+    assert len(nothing_round.markers.xy) == 0
+    assert nothing_round.reasons["grouping"] == "no marker passed the round-void test"

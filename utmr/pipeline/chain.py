@@ -404,6 +404,8 @@ class Chain:
                                                  ring_width_px=s["refine_ring_width_px"])
             keep = ~(placed.roundness < s["refine_min_roundness"])  # NaN: not placed, kept
             found = grouping.merge_close(found.subset(keep).moved_to(placed.xy[keep]), distance_px=distance_px)
+            if not len(found.xy):
+                return _Out(found, "no marker passed the round-void test")
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod

@@ -19,7 +19,7 @@ import numpy as np
 from utmr.pipeline.windows import square_offsets, square_window
 
 ITERATIONS = 3  # the centroid's window is re-centred on each estimate in turn
-RIDGE = 1e-6  # added to the normal equations' diagonal: a ring on one line still gives a plane
+RIDGE = 1e-6  # added to the normal equations' diagonal: solvable even for a ring on one line
 MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding errors do not)
 MIN_RING_PX = 6  # fewer lumen pixels than this in the ring: no plane, the marker stays
 CONVERGED_PX = 1e-3  # a pass that moves no marker farther than this (px) is the last
