@@ -1,5 +1,8 @@
 """Stage 8: candidates closer than a distance are one marker, placed at their weighted centroid.
 
+:func:`merge_close` merges markers again once they have been moved (the chain's final sub-pixel
+placement, :mod:`utmr.pipeline.subpixel`, can bring two onto one void).
+
 Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel at (0, 0)).
 """
 

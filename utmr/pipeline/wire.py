@@ -7,7 +7,9 @@ the tree's longest path (its diameter), walked from one end to the other. This f
 curved wire in any direction (S-curves, U-turns) as long as neighbouring markers along the
 wire are closer to each other than to markers on other parts of the wire. Markers off that
 path (side branches of the tree, usually false detections) are left out of the wire;
-``Wire.order`` says which input markers were used. A wire that loops back onto itself is not
+``Wire.order`` says which input markers were used. With ``straightest_ends``, where several
+leaves of the tree hang from the path's next-to-last marker, the one turning least from the
+path's direction ends it instead of the farthest. A wire that loops back onto itself is not
 supported.
 
 Tip choice (first rule that decides; ``Wire.tip_rule`` names it):
