@@ -16,6 +16,10 @@ mask outline (blue), the truth markers (green circles), the markers hidden from 
 (yellow dots), the reach of each static artefact's void (magenta circle), the detections (red
 crosses) and each matched pair joined.
 
+``--breakdown`` adds, per scenario over the seeds, the matched pairs' mean error, bias (detection
+minus truth, mm) and the misses by marker kind (the tip marker, the short ones) and by the
+truth's distance to the wall (0-1.5, 1.5-3, 3-6 and beyond 6 mm).
+
 ``--kcl`` runs the kcl preset over the real series (``../shared/data/kcl_tse_wire``), prints how
 many markers each frame gave, scores them against a reference (below) and writes contact sheets
 of the lower aorta of each frame with its detections: ``kcl_early_NN.png`` (frames 0-30, eight
@@ -32,7 +36,7 @@ of the 7 x 7 px patches of the display frames (seed 0) centred on the truth's ma
 at least 3 mm from the wall, as a user would cut templates where they see markers.
 
 Run: ``python benchmarks/accuracy_bench.py [--preset P] [--seeds 0,1,2] [--frames N]
-[--overlays K] [--kcl] [--out DIR] [--write-templates]``
+[--overlays K] [--breakdown] [--kcl] [--out DIR] [--write-templates]``
 """
 
 from __future__ import annotations
@@ -183,12 +187,48 @@ def write_overlays(phantom, params, score, detections, count: int, out_dir: Path
     return written
 
 
-def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overlays: int, out_dir: Path) -> None:
+WALL_BANDS_MM = ((0.0, 1.5), (1.5, 3.0), (3.0, 6.0), (6.0, np.inf))
+
+
+def breakdown_rows(score, truth) -> list[tuple[bool, float, float, float, float]]:
+    """Per truth marker of the scored frames: (is the tip marker, wall distance mm, error mm or
+    NaN when missed, dx mm, dy mm)."""
+    rows = []
+    frames = {f.frame: f for f in truth.frames}
+    for frame_score in score.frames:
+        tf = frames[frame_score.frame]
+        tip = np.asarray(tf.extra["marker_index"]) == 0
+        wall = np.asarray(tf.extra["wall_distance_mm"], float)
+        m = frame_score.match
+        for i, e, dx, dy in zip(m.truth_index, m.error_mm, m.dx_mm, m.dy_mm):
+            rows.append((bool(tip[i]), float(wall[i]), float(e), float(dx), float(dy)))
+        for i in m.missed:
+            rows.append((bool(tip[i]), float(wall[i]), np.nan, np.nan, np.nan))
+    return rows
+
+
+def print_breakdown(scenario: str, rows) -> None:
+    """The matched pairs' mean error and bias and the misses, by marker kind and wall band."""
+    a = np.array(rows, float).reshape(-1, 5)
+    groups = [("tip marker", a[:, 0] == 1), ("short markers", a[:, 0] == 0)]
+    groups += [(f"wall {lo:g}-{hi:g} mm", (a[:, 0] == 0) & (a[:, 1] >= lo) & (a[:, 1] < hi))
+               for lo, hi in WALL_BANDS_MM]
+    print(f"  {scenario}: {'markers':<18}{'truth':>6}{'missed':>8}{'mean err mm':>12}{'dx mm':>8}{'dy mm':>8}")
+    for name, rows_in in groups:
+        g = a[rows_in]
+        found = g[np.isfinite(g[:, 2])]
+        err, dx, dy = (f"{np.mean(found[:, k]):.2f}" if len(found) else "-" for k in (2, 3, 4))
+        print(f"  {'':<{len(scenario) + 1}} {name:<18}{len(g):>6}{len(g) - len(found):>8}{err:>12}{dx:>8}{dy:>8}")
+
+
+def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overlays: int, out_dir: Path,
+                     breakdown: bool = False) -> None:
     params = load_preset(preset)
     print(f"accuracy: {preset.name}, one-to-one matching within {CUTOFF_MM:g} mm")
     print(f"{'scenario':<15}{'seed':>5}{'frames':>7}{'truth':>7}{'found':>7}{'recall':>8}{'precision':>10}"
           f"{'F1':>7}{'mean err mm':>12}{'FP':>5}{'FP on artefacts':>16}{'wall err mm':>12}{'tip right':>10}")
     table: dict[str, list[tuple[float, float, float, float]]] = {}
+    detail: dict[str, list] = {}
     for scenario in SCENARIOS:
         for seed in seeds:
             phantom = generate_phantom(scenario, seed=seed, n_frames=n_frames)
@@ -202,6 +242,8 @@ def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overl
                   f"{t.precision:>10.3f}{t.f1:>7.3f}{score.error.mean_mm:>12.3f}{t.n_incorrect:>5}{near:>16}"
                   f"{wall_mm:>12.2f}{tip_right:>10.2f}")
             table.setdefault(scenario, []).append((t.recall, t.precision, t.f1, score.error.mean_mm))
+            if breakdown:
+                detail.setdefault(scenario, []).extend(breakdown_rows(score, truth))
             if overlays > 0:
                 out_dir.mkdir(parents=True, exist_ok=True)
                 for path in write_overlays(phantom, params, score, detections, overlays, out_dir):
@@ -211,6 +253,10 @@ def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overl
         for scenario, rows in table.items():
             r, p, f, e = (statistics.median(v) for v in zip(*rows))
             print(f"{scenario:<15}{'':>5}{'':>7}{'':>7}{'':>7}{r:>8.3f}{p:>10.3f}{f:>7.3f}{e:>12.3f}")
+    if breakdown:
+        print(f"by marker kind and wall distance, seeds {','.join(map(str, seeds))} together:")
+        for scenario, rows in detail.items():
+            print_breakdown(scenario, rows)
 
 
 def _sheet(tiles: list[np.ndarray], columns: int) -> np.ndarray:
@@ -324,6 +370,8 @@ def main() -> None:
     parser.add_argument("--seeds", default="0", help="phantom seeds, comma-separated (default 0)")
     parser.add_argument("--frames", type=int, default=None, help="phantom frames (default: the scenario's 40)")
     parser.add_argument("--overlays", type=int, default=0, metavar="K", help="write the K worst frames as PNGs")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="errors and misses by marker kind and wall distance")
     parser.add_argument("--kcl", action="store_true", help="also run the kcl preset on the real series")
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "bench-output", help="folder for pictures")
     parser.add_argument("--write-templates", action="store_true",
@@ -333,7 +381,7 @@ def main() -> None:
     if args.write_templates:
         write_templates(PROJECT_ROOT / "data" / "templates")
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    phantom_accuracy(args.preset, seeds, args.frames, args.overlays, args.out)
+    phantom_accuracy(args.preset, seeds, args.frames, args.overlays, args.out, args.breakdown)
     if args.kcl and KCL.is_dir():
         kcl_look(args.out)
 
