@@ -17,8 +17,8 @@ mask outline (blue), the truth markers (green circles), the markers hidden from 
 crosses) and each matched pair joined.
 
 ``--breakdown`` adds, per scenario over the seeds, the matched pairs' mean error, bias (detection
-minus truth, mm) and the misses by marker kind (the tip marker, the short ones) and by the
-truth's distance to the wall (0-1.5, 1.5-3, 3-6 and beyond 6 mm).
+minus truth, mm) and the misses by marker kind (the tip marker, the short ones) and, for the
+short markers, by the truth's distance to the wall (0-1.5, 1.5-3, 3-6 and beyond 6 mm).
 
 ``--kcl`` runs the kcl preset over the real series (``../shared/data/kcl_tse_wire``), prints how
 many markers each frame gave, scores them against a reference (below) and writes contact sheets
@@ -211,14 +211,14 @@ def print_breakdown(scenario: str, rows) -> None:
     """The matched pairs' mean error and bias and the misses, by marker kind and wall band."""
     a = np.array(rows, float).reshape(-1, 5)
     groups = [("tip marker", a[:, 0] == 1), ("short markers", a[:, 0] == 0)]
-    groups += [(f"wall {lo:g}-{hi:g} mm", (a[:, 0] == 0) & (a[:, 1] >= lo) & (a[:, 1] < hi))
-               for lo, hi in WALL_BANDS_MM]
-    print(f"  {scenario}: {'markers':<18}{'truth':>6}{'missed':>8}{'mean err mm':>12}{'dx mm':>8}{'dy mm':>8}")
+    groups += [(f"short, wall {lo:g}-{hi:g} mm" if np.isfinite(hi) else f"short, wall > {lo:g} mm",
+                (a[:, 0] == 0) & (a[:, 1] >= lo) & (a[:, 1] < hi)) for lo, hi in WALL_BANDS_MM]
+    print(f"  {scenario}: {'markers':<24}{'truth':>6}{'missed':>8}{'mean err mm':>12}{'dx mm':>8}{'dy mm':>8}")
     for name, rows_in in groups:
         g = a[rows_in]
         found = g[np.isfinite(g[:, 2])]
         err, dx, dy = (f"{np.mean(found[:, k]):.2f}" if len(found) else "-" for k in (2, 3, 4))
-        print(f"  {'':<{len(scenario) + 1}} {name:<18}{len(g):>6}{len(g) - len(found):>8}{err:>12}{dx:>8}{dy:>8}")
+        print(f"  {'':<{len(scenario) + 1}} {name:<24}{len(g):>6}{len(g) - len(found):>8}{err:>12}{dx:>8}{dy:>8}")
 
 
 def phantom_accuracy(preset: Path, seeds: list[int], n_frames: int | None, overlays: int, out_dir: Path,

@@ -68,9 +68,20 @@ def test_markers_without_enough_lumen_around_them_stay():
     assert np.array_equal(placed.xy, start) and np.isnan(placed.roundness).all()
 
 
-def test_flat_patches_leave_markers_in_place():
+@pytest.mark.parametrize("level", [120.0, -500.0, 60000.0])
+def test_flat_patches_leave_markers_in_place(level):
     start = np.array([[10.2, 10.7], [40.0, 30.0]])
-    assert np.array_equal(place(np.full(SHAPE, 120.0), start), start)
+    placed = detrended_centroid(np.full(SHAPE, level), start, lumen=np.ones(SHAPE, bool))
+    assert np.allclose(placed.xy, start, atol=1e-9, rtol=0) and np.isnan(placed.roundness).all()
+
+
+def test_negative_and_large_gray_levels_give_the_same_place():
+    image = void_frame(30.3, 20.6)
+    lumen = np.ones(SHAPE, bool)
+    start = [[30.0, 21.0]]
+    expected = place(image, start, lumen)
+    assert np.allclose(place(image - 700.0, start, lumen), expected, atol=1e-6)
+    assert np.allclose(place(image * 250.0, start, lumen), expected, atol=1e-6)
 
 
 @pytest.mark.parametrize("x, y", [(1.3, 20.4), (62.2, 46.1)])

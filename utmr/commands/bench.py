@@ -3,8 +3,9 @@
 Single-threaded (``cv2.setNumThreads(1)``), no cache (every stage runs on every frame), on the
 built-in phantom by default or on a scan. The first run is a warm-up and is not counted. Times
 are wall-clock, or with ``--cpu`` the thread's CPU time (steadier when other processes share
-the machine). Between the runs a fixed yardstick (:func:`yardstick_ms`) is timed the same way,
-and the total is also given in yardsticks: a figure that stays comparable between a busy and a
+the machine). Before each run a fixed yardstick (:func:`yardstick_ms`) is timed the same way,
+followed by one untimed frame (so the yardstick's buffers do not slow the first timed one), and
+the total is also given in yardsticks: a figure that stays comparable between a busy and a
 quiet hour of a shared machine.
 """
 
@@ -97,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     totals, renders, yardsticks = [], [], []
     for _ in range(args.repeat):
         yardsticks.append(yardstick_ms(clock))
+        chain.run(frames[0], spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)  # untimed: caches back
         for frame in frames:
             result = chain.run(frame, spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
             for name, ms in result.timings_ms.items():
@@ -116,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'sum of stages':<18} {float(sum(np.median(v) for v in per_stage.values())):9.3f}")
     print(f"{'total per frame':<18} {_stats(totals)}")
     yardstick = float(np.median(yardsticks))
-    print(f"{'yardstick':<18} {yardstick:9.3f}  (320 x 320 DFT + inverse + Gaussian blur, between the runs)")
+    print(f"{'yardstick':<18} {yardstick:9.3f}  (320 x 320 DFT + inverse + Gaussian blur, before each run)")
     print(f"{'total / yardstick':<18} {float(np.median(totals)) / yardstick:9.2f}")
     if renders:
         print(f"{'display images':<18} {_stats(renders)}")

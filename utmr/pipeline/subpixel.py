@@ -19,7 +19,7 @@ import numpy as np
 from utmr.pipeline.windows import square_offsets, square_window
 
 ITERATIONS = 3  # the centroid's window is re-centred on each estimate in turn
-RIDGE = 1e-6  # added to the normal equations' diagonal: solvable even for a ring on one line
+RIDGE = 1e-6  # added to the slopes' normal equations: solvable even for a ring on one line
 MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding errors do not)
 MIN_RING_PX = 6  # fewer lumen pixels than this in the ring: no plane, the marker stays
 CONVERGED_PX = 1e-3  # a pass that moves no marker farther than this (px) is the last
@@ -51,13 +51,15 @@ def _patches(image: np.ndarray, lumen: np.ndarray, pixel: np.ndarray, reach: int
 def _plane_fit(moments: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Least-squares planes ``(a, b, c)`` (m, 3) from each ring's moments ``(n, Sx, Sy, Sxx,
     Syy, Sxy)`` (m, 6) and sums ``(S v, S x v, S y v)`` (m, 3) of its values v: the symmetric
-    3 x 3 normal equations (with :data:`RIDGE` on the diagonal) solved by their adjugate."""
+    3 x 3 normal equations solved by their adjugate, with :data:`RIDGE` added to the slopes'
+    diagonal terms only (a ring on one line gets no slope across it; the level is not pulled
+    towards 0)."""
     n, sx, sy, sxx, syy, sxy = (moments[:, i] for i in range(6))
-    n, sxx, syy = n + RIDGE, sxx + RIDGE, syy + RIDGE
+    sxx, syy = sxx + RIDGE, syy + RIDGE
     c00, c01, c02 = sxx * syy - sxy * sxy, sy * sxy - sx * syy, sx * sxy - sxx * sy
     c11, c12, c22 = n * syy - sy * sy, sx * sy - n * sxy, n * sxx - sx * sx
     det = n * c00 + sx * c01 + sy * c02
-    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # no plane: level 0, nothing lies below it
+    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # no plane (an empty ring): such markers stay
     r0, r1, r2 = rhs[:, 0], rhs[:, 1], rhs[:, 2]
     return np.column_stack([c00 * r0 + c01 * r1 + c02 * r2, c01 * r0 + c11 * r1 + c12 * r2,
                             c02 * r0 + c12 * r1 + c22 * r2]) / det[:, None]
@@ -74,9 +76,10 @@ def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Placement:
     """Markers placed by :func:`detrended_centroid`: ``xy`` (m, 2) [x, y] px and ``roundness``
-    (m,) of the dark weights that placed each one (smaller over larger principal second moment:
-    near 1 for a round void, near 0 for a dark line such as the wall; NaN for a marker that
-    kept its position)."""
+    (m,) of the dark weights that placed each one (smaller over larger principal second moment
+    about the weights' own centroid, also for a marker held back by the drift limit: near 1 for
+    a round void, near 0 for a dark line such as the wall; NaN for a marker that kept its
+    position)."""
 
     xy: np.ndarray
     roundness: np.ndarray
@@ -89,8 +92,9 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
 
     Per marker, a plane ``a + b x + c y`` is fitted by least squares to the ``lumen`` (2-D
     bool, same shape) pixels in a ring around it: centres more than ``radius_px`` + 0.5 px and
-    at most ``radius_px`` + 0.5 + ``ring_width_px`` px from the marker. Then,
-    :data:`ITERATIONS` times (each time around the last result), the marker moves to the
+    at most ``radius_px`` + 0.5 + ``ring_width_px`` px from the marker. Then, up to
+    :data:`ITERATIONS` times (each time around the last result; a pass that moves no marker by
+    :data:`CONVERGED_PX` is the last), the marker moves to the
     centroid of the lumen pixels around it, each weighted by how far the image lies below the
     plane there (pixels above it weigh nothing) times a disc of radius ``radius_px`` px with a
     1 px soft edge (full weight within ``radius_px`` - 0.5 px, none beyond ``radius_px`` + 0.5
