@@ -51,7 +51,7 @@ def test_markers_found_where_placed_with_blobs():
     assert result.walls is not None and result.min_distance_mm is not None
     assert 0 < result.min_distance_mm < 18 * 0.5
     assert result.tip_angle is not None and result.risk_rgb.shape == (len(result.wire.spline_xy) - 1, 3)
-    assert set(result.reasons) == {"second_pass", "templates", "dog"}
+    assert set(result.reasons) == {"second_pass", "templates", "dog", "tracking"}
 
 
 def test_blob_shape_maxima_reach_the_detector():

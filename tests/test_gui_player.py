@@ -400,9 +400,11 @@ def test_frame_score_is_the_whole_scan_score_of_that_frame(scored_player, window
     expected = score_run(phantom().truth_points(), detect_scan(phantom().to_scan(), window.session.params))
     rows = {row.frame: row for row in expected.frames}
     differs = 0
-    for k in (0, 9, 12, 15):
+    for k in range(16):  # frames in order, as the tracking stage's prior needs them
         scored_player.seek(k)
         settle(scored_player, qtbot)
+        if k not in (0, 9, 12, 15):
+            continue
         result = scored_player.reply.result
         assert scored_player.reply.request.frame == k
         differs += len(result.markers.xy) != len(result.detected_xy)

@@ -99,8 +99,10 @@ def run(args: argparse.Namespace) -> int:
     for _ in range(args.repeat):
         yardsticks.append(yardstick_ms(clock))
         chain.run(frames[0], spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)  # untimed: caches back
-        for frame in frames:
-            result = chain.run(frame, spacing_mm=scan.pixel_spacing_mm, seed_xy=seed)
+        result = None
+        for index, frame in enumerate(frames):
+            result = chain.run(frame, spacing_mm=scan.pixel_spacing_mm, seed_xy=seed, frame_index=index,
+                               previous=None if result is None else result.track)
             for name, ms in result.timings_ms.items():
                 per_stage[name].append(ms)
             totals.append(result.total_ms)

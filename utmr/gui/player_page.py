@@ -56,6 +56,7 @@ from utmr.pipeline.result import IMAGE_NAMES, FrameResult
 from utmr.pipeline.risk import BOX_RGB, MARKER_RGB, MIN_RGB
 from utmr.pipeline.schema import SCHEMA
 from utmr.pipeline.slicing import log_histogram
+from utmr.pipeline.tracking import Track
 from utmr.points import save_points
 from utmr.resources import PRESETS_DIR, ui_path
 from utmr.scan import Scan
@@ -73,14 +74,25 @@ def _param_of_kind(kind: str):
 
 
 class ChainRunner:
-    """Runs requests on one :class:`Chain` (in the worker thread only; it keeps the cache)."""
+    """Runs requests on one :class:`Chain` (in the worker thread only; it keeps the cache).
+
+    Each frame's tracking prior is the track of the last run of the frame before it, with the
+    same parameters, on the same scan: played in order, every frame has its prior; after a
+    parameter change the frames are tracked afresh from the frame shown."""
 
     def __init__(self) -> None:
         self.chain = Chain()
+        self.tracks: dict[tuple, Track] = {}
+        self._tracks_for = None
 
     def __call__(self, request: ChainRequest) -> FrameResult:
+        if self._tracks_for != request.params:
+            self.tracks.clear()
+            self._tracks_for = request.params
+        previous = self.tracks.get((request.scan_key, request.frame - 1))
         result = self.chain.run(request.image, spacing_mm=request.spacing_mm, frame_index=request.frame,
-                                params=request.params)
+                                params=request.params, previous=previous)
+        self.tracks[(request.scan_key, request.frame)] = result.track
         for name in request.prepare:
             result.images[name]
         return result
@@ -785,10 +797,12 @@ class PlayerPage(QWidget):
         def job(progress, cancelled):
             chain = Chain(params, cache=False)
             frames = []
+            result = None
             for index in range(scan.n_frames):
                 if cancelled():
                     raise Cancelled(f"export cancelled after {index} of {scan.n_frames} frames")
-                result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, frame_index=index)
+                result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, frame_index=index,
+                                   previous=None if result is None else result.track)
                 frames.append(export_frame(result))
                 progress(index + 1, scan.n_frames + 1)
             with tempfile.TemporaryDirectory(prefix="utmr-video-") as folder:

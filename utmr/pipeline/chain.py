@@ -13,7 +13,8 @@ Data flow::
     second_pass -> templates (in the mask's bounding box, kept inside the vessel), blobs (in
         the fill), dog (the difference-of-Gaussians voids, on the second pass or the input
         frame, in the fill grown by the stage's own rim growth and margin; off by default)
-    -> grouping -> wire -> walls -> tip -> risk
+    -> grouping -> tracking (the previous frame's Track as a prior; off by default)
+    -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
 through unmasked, and gives no mask; candidates are then searched in the whole frame). When the
@@ -47,7 +48,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
-from utmr.pipeline import dog, grouping, markers, risk, subpixel, tip_angle, walls, wire
+from utmr.pipeline import dog, grouping, markers, risk, subpixel, tip_angle, tracking, walls, wire
 from utmr.pipeline.edges import canny_edges
 from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
@@ -136,10 +137,13 @@ class Chain:
         self._templates.clear()
 
     def run(self, image: np.ndarray, *, spacing_mm: tuple[float, float] = (1.0, 1.0), seed_xy=None,
-            frame_index: int | None = None, params: Params | None = None) -> FrameResult:
+            frame_index: int | None = None, params: Params | None = None,
+            previous: tracking.Track | None = None) -> FrameResult:
         """Run the chain on a 2-D uint8 ``image`` with pixel spacing ``spacing_mm`` (row, col)
         in mm. ``seed_xy`` ([x, y] px) overrides the preset's seed; ``params``, when given,
-        replaces the chain's parameters from now on."""
+        replaces the chain's parameters from now on. ``previous`` is the previous frame's
+        ``FrameResult.track``, the tracking stage's prior; it is ignored unless both frame
+        indices are known and this one is the next."""
         clock = self.clock
         t_start = clock()
         if params is not None:
@@ -151,6 +155,9 @@ class Chain:
         image = np.ascontiguousarray(image)
         spacing = (float(spacing_mm[0]), float(spacing_mm[1]))
         seed_arg = None if seed_xy is None else (float(seed_xy[0]), float(seed_xy[1]))
+        if previous is not None and (frame_index is None or previous.frame_index is None
+                                     or frame_index != previous.frame_index + 1):
+            previous = None
         outs: dict[str, _Out] = {"input": _Out(image)}
         keys: dict[str, Any] = {"input": (zlib.crc32(image), zlib.adler32(image), image.shape) if self.cache else None}
         timings: dict[str, float] = {}
@@ -194,7 +201,9 @@ class Chain:
         step("dog", (dog_image, "mask"), None,
              lambda: self._dog(p, outs[dog_image].value, outs["mask"].value))
         step("grouping", ("input", "mask", "templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
-        step("wire", ("grouping", "mask"), spacing, lambda: self._wire(p, outs, spacing))
+        step("tracking", ("input", "mask", "grouping"), None if previous is None else previous.key,
+             lambda: self._tracking(p, outs, previous))
+        step("wire", ("tracking", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
         step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
         step("risk", ("walls",), None, lambda: self._risk(p, outs))
@@ -409,8 +418,27 @@ class Chain:
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod
-    def _wire(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
+    def _tracking(p: Params, outs: dict[str, _Out], previous: tracking.Track | None) -> _Out:
         found = outs["grouping"].value
+        if not p.enabled("tracking"):
+            none = np.zeros(len(found), int)
+            return _Out(tracking.Tracked(found, none + 1, none, 0, np.zeros((0, 2)), np.zeros((0, 2))), OFF)
+        s, g = p["tracking"], p["grouping"]
+        tracked = tracking.track_markers(
+            outs["input"].value, found, previous, lumen=outs["mask"].value.lumen, match_px=s["match_px"],
+            gate_px=s["gate_px"], min_peak=s["min_peak"], min_mean=s["min_mean"], min_age=s["min_age"],
+            max_coast=s["max_coast"],
+            min_roundness=g["refine_min_roundness"], radius_px=g["refine_radius_px"],
+            ring_width_px=g["refine_ring_width_px"], still_px=s["still_px"], moved_px=s["moved_px"],
+            static_reach_px=s["static_reach_px"], static_confirm=s["static_confirm"])
+        if previous is None:
+            return _Out(tracked, "no previous frame: nothing to track")
+        empty = tracked.dropped and not len(tracked.markers)
+        return _Out(tracked, "every marker lay on a static void" if empty else None)
+
+    @staticmethod
+    def _wire(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
+        found = outs["tracking"].value.markers
         everything = np.arange(len(found.xy))
         if not p.enabled("wire"):
             return _Out(_WireOut(None, everything), OFF)
@@ -492,7 +520,8 @@ class Chain:
         fitted: wire.Wire | None = outs["wire"].value.fitted
         selected: np.ndarray = outs["wire"].value.selected
         wall_out: _WallsOut | None = outs["walls"].value
-        found = outs["grouping"].value
+        tracked: tracking.Tracked = outs["tracking"].value
+        found = tracked.markers
         angle = outs["tip"].value
         colors = outs["risk"].value
         # FrameResult keeps the DoG candidates with the blobs' (source tells them apart)
@@ -531,6 +560,8 @@ class Chain:
             "overlay": overlay,
         })
         reasons = {name: outs[name].reason for name in STAGE_NAMES if outs[name].reason}
+        on_wire = np.zeros(len(found), bool)
+        on_wire[selected] = True
         return FrameResult(
             frame_index=frame_index, params=p, spacing_mm=spacing, images=images,
             seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.lumen, bbox=m.bbox,
@@ -539,7 +570,9 @@ class Chain:
             walls=None if wall_out is None else wall_out.walls,
             min_index=None if wall_out is None else wall_out.min_index,
             tip_angle=angle, risk_rgb=colors, filter_response=response,
-            timings_ms=timings, reasons=reasons, cached=frozenset(cached),
+            timings_ms=timings, reasons=reasons, cached=frozenset(cached), recovered=tracked.coast > 0,
+            track=tracking.Track(frame_index, found.subset(on_wire), tracked.age[on_wire], tracked.coast[on_wire],
+                                 tracked.still_xy),
         )
 
 
@@ -570,11 +603,12 @@ def detect_scan(scan, params: Params, *, seed_xy=None, progress: Callable[[int, 
     chain = Chain(params, cache=False)
     total = scan.n_frames
     frames = []
+    result = None
     for index in range(total):
         if cancel is not None and cancel():
             raise Cancelled(f"cancelled after {index} of {total} frames")
         result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, seed_xy=seed_xy,
-                           frame_index=index)
+                           frame_index=index, previous=None if result is None else result.track)
         entry = result.to_frame_entry()
         points = entry.pop("points")
         frames.append(FramePoints(frame=index, source=scan.sources[index], points=np.asarray(points).reshape(-1, 2),

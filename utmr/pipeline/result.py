@@ -28,6 +28,7 @@ from utmr.pipeline.markers import BLOB_SOURCE, Candidates
 from utmr.pipeline.params import Params
 from utmr.pipeline.slicing import log_histogram
 from utmr.pipeline.tip_angle import TipAngle
+from utmr.pipeline.tracking import Track
 from utmr.pipeline.walls import WallDistance
 from utmr.pipeline.wire import Wire
 
@@ -136,12 +137,15 @@ class FrameResult:
     ``bbox`` the fill's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
     candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
     ``template_candidates`` and ``blob_candidates`` are both kept; ``candidates`` is the two
-    together. ``markers`` are all grouped markers; ``wire_markers`` the indices of those the
+    together. ``markers`` are all grouped markers (after the tracking stage: with those recovered
+    from the previous frame, flagged in ``recovered``, and without those on static voids);
+    ``wire_markers`` the indices of those the
     wire stage kept (the main chain, see ``wire.max_gap_mm``): those on the fitted wire first,
     from the tip, then the rest. They are the detections (:meth:`to_frame_entry`). ``walls`` holds the wall distance of each spline sample (px and mm) and
     the wall point hit; ``min_index`` is the spline sample nearest the wall. ``risk_rgb`` is one
     RGB colour per spline segment (between consecutive samples). ``timings_ms`` gives each stage's time in this run (0 for a
     stage reused from the cache, listed in ``cached``), ``reasons`` why a stage did not run.
+    ``track`` is what the next frame's run takes as ``previous`` (its tracking prior).
     """
 
     frame_index: int | None
@@ -166,6 +170,8 @@ class FrameResult:
     reasons: dict[str, str]
     cached: frozenset[str] = field(default_factory=frozenset)
     total_ms: float = 0.0
+    recovered: np.ndarray | None = None
+    track: Track | None = None
 
     @functools.cached_property
     def candidates(self) -> Candidates:

@@ -526,6 +526,43 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Refinement: markers whose dark weights are less round than this (smaller over "
                       "larger second moment; a dark wall line is near 0) are dropped; 0 keeps all."),
            ]),
+    _stage("tracking", "Tracking",
+           "The previous frame as a prior (frames in order): markers it had and this frame lacks are "
+           "looked for where the wire's shift took them, with a weaker contrast test; spots that stay "
+           "put while the wire moves are static voids, not markers, and are dropped. Placement radius, "
+           "ring and roundness come from the grouping stage.",
+           [
+               _p("match_px", "float", 4.0, 1.0, 20.0, 0.5, unit="px",
+                 help="Markers of two frames at most this far apart are the same marker (for the "
+                      "wire's shift and for spots staying put)."),
+               _p("gate_px", "float", 3.0, 0.5, 10.0, 0.5, unit="px",
+                 help="A previous marker is missing when no marker lies this close to where the "
+                      "wire's shift took it; a recovered one must lie this far from every other."),
+               _p("min_peak", "float", 1.0, 0.0, 10.0, 0.1, unit="noise sd",
+                 help="Recovery: the void's darkest pixel this far below the lumen's plane, in "
+                      "units of the lumen's noise around it."),
+               _p("min_mean", "float", 0.5, 0.0, 10.0, 0.1, unit="noise sd",
+                 help="Recovery: the void's mean depth below the plane over the placement's "
+                      "disc, in noise units."),
+               _p("min_age", "int", 2, 1, 20, 1, unit="frames",
+                 help="Recovery: only markers detected in at least this many frames (followed from "
+                      "frame to frame) are looked for once missing."),
+               _p("max_coast", "int", 20, 0, 100, 1, unit="frames",
+                 help="Recovery: a marker is recovered at most this many frames in a row without "
+                      "being detected; 0 recovers none."),
+               _p("still_px", "float", 0.7, 0.0, 5.0, 0.1, unit="px",
+                 help="Static voids: a marker that moved at most this far while two or more "
+                      "others moved is a sighting of a spot staying put."),
+               _p("moved_px", "float", 1.5, 0.1, 20.0, 0.1, unit="px",
+                 help="Static voids: markers that moved this far count as the wire moving."),
+               _p("static_reach_px", "float", 1.5, 0.1, 10.0, 0.1, unit="px",
+                 help="Static voids: sightings this close are one spot, and markers this close "
+                      "to a confirmed spot are dropped."),
+               _p("static_confirm", "int", 2, 0, 20, 1,
+                 help="Static voids: sightings of one spot before its markers are dropped; 0 "
+                      "never drops."),
+           ],
+           default_enabled=False, required=False, ordered=(("still_px", "moved_px"),), strict_order=True),
     _stage("wire", "Wire",
            "Keeps the markers of the main chain, orders them along the wire from the tip and fits "
            "a spline through them.",

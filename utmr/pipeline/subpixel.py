@@ -24,6 +24,7 @@ MIN_DEPTH = 1e-6  # gray levels below the plane that count as dark (rounding err
 MIN_RING_PX = 6  # fewer lumen pixels than this in the ring: no plane, the marker stays
 CONVERGED_PX = 1e-3  # a pass that moves no marker farther than this (px) is the last
 MAX_DRIFT_PX = 2  # a marker moves at most this far (px, along x and along y) from where it was
+NOISE_FLOOR = 0.5  # gray levels: the least noise the ring's residuals are taken to have (uint8 rounding alone is 0.29)
 
 
 @functools.lru_cache(maxsize=8)
@@ -79,10 +80,16 @@ class Placement:
     (m,) of the dark weights that placed each one (smaller over larger principal second moment
     about the weights' own centroid, also for a marker held back by the drift limit: near 1 for
     a round void, near 0 for a dark line such as the wall; NaN for a marker that kept its
-    position)."""
+    position). ``peak_contrast`` and ``mean_contrast`` (m,) are how far the image lies below the
+    plane at the darkest pixel and on average over the lumen pixels within ``radius_px`` + 0.5
+    px of the new position, in units of the noise (the standard deviation of the ring's
+    residuals about the plane, at least :data:`NOISE_FLOOR` gray levels); NaN where no plane
+    was fitted."""
 
     xy: np.ndarray
     roundness: np.ndarray
+    peak_contrast: np.ndarray
+    mean_contrast: np.ndarray
 
 
 def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, radius_px: float = 1.5,
@@ -101,8 +108,8 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     px). A marker moves at most :data:`MAX_DRIFT_PX` px along each axis from where it was, and
     keeps its position when its ring holds fewer than :data:`MIN_RING_PX` lumen pixels or
     nothing in reach lies below the plane. Pixels beyond the frame count as outside the lumen.
-    Returns the new positions (float64) with the roundness of the weights of the last pass
-    (:class:`Placement`).
+    Returns the new positions (float64) with the roundness of the weights of the last pass and
+    the void's contrast there (:class:`Placement`).
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     image = np.asarray(image)
@@ -113,7 +120,7 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         raise ValueError(f"need radius_px > 0 and ring_width_px >= 1, got {radius_px} and {ring_width_px} px")
     ring_px = radius_px + 0.5 + ring_width_px
     if len(xy) == 0:
-        return Placement(xy.copy(), np.zeros(0))
+        return Placement(xy.copy(), np.zeros(0), np.zeros(0), np.zeros(0))
     reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
     offsets = square_offsets(reach)[4]
     terms = _moment_terms(reach)
@@ -128,7 +135,8 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     ring_moments = ring @ terms
     fitted = ring_moments[:, 0] >= MIN_RING_PX
     plane = _plane_fit(ring_moments, (ring * values) @ basis)
-    depth = np.where(inside, plane @ basis.T - values, 0.0)
+    below = plane @ basis.T - values
+    depth = np.where(inside, below, 0.0)
     depth[depth <= MIN_DEPTH] = 0.0
     moments = np.zeros((len(xy), 6))
     for step in range(ITERATIONS):
@@ -147,7 +155,22 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         if converged:
             break
     placed = pixel + here
-    return Placement(placed, _roundness(moments, move))
+    peak, mean = _contrast(below, inside & (_distances(offsets, here) <= radius_px + 0.5), ring, fitted)
+    return Placement(placed, _roundness(moments, move), peak, mean)
+
+
+def _contrast(below: np.ndarray, disc: np.ndarray, ring: np.ndarray, fitted: np.ndarray):
+    """Peak and mean of ``below`` (m, k: plane minus image) over ``disc`` (m, k bool), in units
+    of the residuals' standard deviation over ``ring`` (m, k weights 0/1; three degrees of
+    freedom go to the plane), NaN where not ``fitted`` or the disc is empty."""
+    n = ring.sum(axis=1)
+    noise = np.sqrt((ring * below * below).sum(axis=1) / np.maximum(n - 3.0, 1.0))
+    noise = np.maximum(noise, NOISE_FLOOR)
+    count = disc.sum(axis=1)
+    ok = fitted & (count > 0)
+    peak = np.where(disc, below, -np.inf).max(axis=1, initial=-np.inf)
+    mean = np.where(disc, below, 0.0).sum(axis=1) / np.maximum(count, 1)
+    return np.where(ok, peak / noise, np.nan), np.where(ok, mean / noise, np.nan)
 
 
 def _roundness(moments: np.ndarray, placed: np.ndarray) -> np.ndarray:

@@ -298,20 +298,23 @@ class _Runner:
         for case_index, case in enumerate(self.cases):
             chains = self.chains[case_index]
             found = []
+            previous = None  # the tracking prior: the last frame's track, frames in order
             for i, (frame, truth_frame) in enumerate(zip(case.frames, case.truth.frames)):
                 if not truth_frame.labelled:
                     found.append(np.zeros((0, 2)))
+                    previous = None
                     continue
                 self._check_cancel()
                 if chains[i] is None:
                     chains[i] = Chain(params)
                 try:
                     result = chains[i].run(frame, spacing_mm=case.spacing_mm, seed_xy=case.seed_xy, frame_index=i,
-                                           params=params)
+                                           params=params, previous=previous)
                 except Exception as error:  # a stage refusing a value the schema allows
                     chains[i] = None
                     raise _ChainFailed(f"{case.name} frame {i}: {type(error).__name__}: {error}") from error
                 found.append(result.detected_xy)
+                previous = result.track
             run = score_run(case.truth, found, cutoff_mm=self.objective.cutoff_mm, truth_name=case.name)
             t = run.totals
             error = float(run.pairs.error_mm.mean()) if t.n_correct else math.nan

@@ -1,0 +1,187 @@
+"""Stage 8b: the previous frame's detections as a prior for this one.
+
+Frames arrive a few per second and the wire moves little between them: it slides along its
+own path when pushed or pulled, and holds still in between. Two things follow, both used here
+(causally: only frames before this one count).
+
+* **Recovery.** A marker found in the previous frame and not in this one is looked for where
+  the wire's shift (the median displacement of the markers found in both) has taken it. It is
+  placed at its void's detrended dark centroid (:func:`utmr.pipeline.subpixel.detrended_centroid`)
+  and kept when the void is deep enough in units of the local noise: a weaker test than the
+  detectors' own, since the position is known in advance.
+* **Static voids.** A dark spot that stays put while the wire's markers move is not on the
+  wire (an air bubble, a clip). Each such sighting is remembered for the rest of the scan;
+  detections where a spot was sighted ``confirm`` times or more are dropped (the newest
+  :data:`MAX_SIGHTINGS` sightings count).
+
+What one frame hands the next is a :class:`Track`. Points are ``[x, y]`` in px (x = column,
+y = row, centre of the top-left pixel at (0, 0)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from utmr.pipeline import subpixel
+from utmr.pipeline.grouping import Markers
+
+MIN_MOVING_PAIRS = 2  # markers that must be seen moving before a mark staying put counts as static
+MAX_SIGHTINGS = 200  # the newest sightings of spots staying put that a track keeps
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """What a frame hands to the next: its ``frame_index``, its detections (``markers``, with
+    their scores and sizes), for each in how many frames it has been detected (``age`` (m,)
+    int, counting the frames it was followed through) and for how many in a row it has been
+    recovered rather than detected (``coast`` (m,) int, 0 for a detection), and the sightings
+    so far of spots that stayed put while the wire moved (``still_xy`` (s, 2) [x, y] px)."""
+
+    frame_index: int | None
+    markers: Markers
+    age: np.ndarray
+    coast: np.ndarray
+    still_xy: np.ndarray
+
+    @property
+    def key(self) -> tuple:
+        """A value that changes whenever what the next frame reads from this track changes."""
+        return (self.frame_index, self.markers.xy.tobytes(), self.markers.score.tobytes(),
+                self.age.tobytes(), self.coast.tobytes(), self.still_xy.tobytes())
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """The tracking stage's result: the ``markers`` to fit the wire to, for each its ``age``
+    and ``coast`` (as in :class:`Track`; a coast of 0: detected in this frame), how many detections were ``dropped`` on static voids, the ``still_xy``
+    sightings so far (for the next frame's :class:`Track`) and the ``static_xy`` (n, 2) voids
+    confirmed so far."""
+
+    markers: Markers
+    age: np.ndarray
+    coast: np.ndarray
+    dropped: int
+    still_xy: np.ndarray
+    static_xy: np.ndarray
+
+
+def _pairs(a: np.ndarray, b: np.ndarray, within_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mutual nearest neighbours between the points ``a`` (n, 2) and ``b`` (m, 2) at most
+    ``within_px`` apart: index arrays into ``a`` and into ``b``."""
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+    to_b, to_a = d.argmin(axis=1), d.argmin(axis=0)
+    ia = np.flatnonzero((to_a[to_b] == np.arange(len(a))) & (d[np.arange(len(a)), to_b] <= within_px))
+    return ia, to_b[ia]
+
+
+def _nearest_px(points: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """For each of ``points`` (n, 2) the distance (px) to the nearest of ``others`` (inf if none)."""
+    if len(others) == 0:
+        return np.full(len(points), np.inf)
+    return np.hypot(points[:, None, 0] - others[None, :, 0], points[:, None, 1] - others[None, :, 1]).min(axis=1)
+
+
+def wire_shift(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: float) -> np.ndarray:
+    """The wire's shift (px, [dx, dy]) from the previous frame to this one: the median
+    displacement of the markers paired (mutual nearest, at most ``match_px`` apart) between
+    ``previous_xy`` and ``current_xy``; zero with fewer than two pairs."""
+    ia, ib = _pairs(previous_xy, current_xy, match_px)
+    if len(ia) < 2:
+        return np.zeros(2)
+    return np.median(current_xy[ib] - previous_xy[ia], axis=0)
+
+
+def still_sightings(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: float, still_px: float,
+                    moved_px: float) -> np.ndarray:
+    """The detections of ``current_xy`` that stayed within ``still_px`` of where they were in
+    ``previous_xy`` while at least :data:`MIN_MOVING_PAIRS` others moved ``moved_px`` or more
+    (pairs: mutual nearest, at most ``match_px`` apart) — (k, 2) [x, y] px."""
+    ia, ib = _pairs(previous_xy, current_xy, match_px)
+    moved = np.hypot(*(current_xy[ib] - previous_xy[ia]).T) if len(ia) else np.zeros(0)
+    if (moved >= moved_px).sum() < MIN_MOVING_PAIRS:
+        return np.zeros((0, 2))
+    return current_xy[ib[moved <= still_px]]
+
+
+def static_voids(still_xy: np.ndarray, *, reach_px: float, confirm: int) -> np.ndarray:
+    """The sightings of ``still_xy`` (s, 2) with at least ``confirm`` sightings (itself
+    included) within ``reach_px`` of them; none when ``confirm`` is 0."""
+    still_xy = np.asarray(still_xy, np.float64).reshape(-1, 2)
+    if confirm <= 0 or len(still_xy) == 0:
+        return np.zeros((0, 2))
+    d = np.hypot(still_xy[:, None, 0] - still_xy[None, :, 0], still_xy[:, None, 1] - still_xy[None, :, 1])
+    return still_xy[(d <= reach_px).sum(axis=1) >= confirm]
+
+
+def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *, lumen: np.ndarray | None,
+                  match_px: float = 4.0, gate_px: float = 3.0, min_peak: float = 1.0, min_mean: float = 0.5,
+                  min_age: int = 2, max_coast: int = 20, min_roundness: float = 0.0, radius_px: float = 1.5, ring_width_px: float = 2.2,
+                  still_px: float = 0.7, moved_px: float = 1.5, static_reach_px: float = 1.5,
+                  static_confirm: int = 2) -> Tracked:
+    """This frame's ``markers`` with the ``previous`` frame's :class:`Track` as a prior.
+
+    ``image`` is the input frame and ``lumen`` the vessel mask (2-D bool) the voids are
+    measured in; with no previous track (the first frame, or frames not in order) or no lumen
+    the markers pass through. Static voids: a detection staying within ``still_px`` while the
+    wire moved (:func:`still_sightings`) is a sighting; detections within ``static_reach_px``
+    of a spot sighted ``static_confirm`` times (0: never) are dropped. Recovery: each previous
+    detection of at least ``min_age`` frames recovered fewer than ``max_coast`` frames in a row
+    (0: none is recovered), moved by :func:`wire_shift`, with no marker within ``gate_px`` of
+    it is placed
+    by :func:`~utmr.pipeline.subpixel.detrended_centroid` (``radius_px``, ``ring_width_px``)
+    and kept when it lies in the lumen, not on a static void, at least ``gate_px`` from every
+    other marker, with a peak contrast of ``min_peak`` and a mean contrast of ``min_mean``
+    noise standard deviations and a roundness of at least ``min_roundness``. A recovered
+    marker keeps the previous detection's score, size and age and has a ``count`` of 0. A
+    detection within ``gate_px`` of a previous one's shifted position is that marker one frame
+    older. Distances are px.
+    """
+    still = np.zeros((0, 2)) if previous is None else previous.still_xy
+    nothing = np.zeros(len(markers), int)
+    if previous is None or lumen is None:
+        return Tracked(markers, nothing + 1, nothing, 0, still, static_voids(still, reach_px=static_reach_px,
+                                                                 confirm=static_confirm))
+    before = previous.markers
+    still = np.vstack([still, still_sightings(before.xy, markers.xy, match_px=match_px, still_px=still_px,
+                                              moved_px=moved_px)])[-MAX_SIGHTINGS:]
+    static = static_voids(still, reach_px=static_reach_px, confirm=static_confirm)
+    on_static = _nearest_px(markers.xy, static) <= static_reach_px
+    kept = markers.subset(~on_static)
+    predicted = before.xy + wire_shift(before.xy, markers.xy, match_px=match_px)
+    age = np.ones(len(kept), int)
+    ia, ib = _pairs(predicted, kept.xy, gate_px)
+    age[ib] += previous.age[ia]
+    missing = np.flatnonzero((_nearest_px(predicted, kept.xy) > gate_px) & (previous.coast < max_coast)
+                             & (previous.age >= min_age))
+    h, w = lumen.shape
+    inside = missing[(predicted[missing, 0] > -0.5) & (predicted[missing, 0] < w - 0.5)
+                     & (predicted[missing, 1] > -0.5) & (predicted[missing, 1] < h - 0.5)]
+    found = np.zeros(0, int)
+    xy = np.zeros((0, 2))
+    if len(inside):
+        placed = subpixel.detrended_centroid(image, predicted[inside], lumen=lumen, radius_px=radius_px,
+                                             ring_width_px=ring_width_px)
+        col = np.clip(np.rint(placed.xy[:, 0]).astype(int), 0, w - 1)
+        row = np.clip(np.rint(placed.xy[:, 1]).astype(int), 0, h - 1)
+        good = (lumen[row, col] & (placed.peak_contrast >= min_peak) & (placed.mean_contrast >= min_mean)
+                & ~(placed.roundness < min_roundness) & np.isfinite(placed.roundness)
+                & (_nearest_px(placed.xy, static) > static_reach_px) & (_nearest_px(placed.xy, kept.xy) > gate_px))
+        chosen: list[int] = []
+        for i in np.flatnonzero(good):  # in the previous frame's order: the first of two close ones wins
+            if not chosen or _nearest_px(placed.xy[i:i + 1], placed.xy[chosen])[0] > gate_px:
+                chosen.append(i)
+        found, xy = inside[chosen], placed.xy[chosen]
+    if len(found) == 0:
+        return Tracked(kept, age, np.zeros(len(kept), int), int(on_static.sum()), still, static)
+    size = None if kept.size_px is None or before.size_px is None else np.concatenate(
+        [kept.size_px, before.size_px[found]])
+    joined = Markers(xy=np.vstack([kept.xy, xy]), score=np.concatenate([kept.score, before.score[found]]),
+                     count=np.concatenate([kept.count, np.zeros(len(found), kept.count.dtype)]), size_px=size)
+    order = np.lexsort((joined.xy[:, 0], joined.xy[:, 1]))  # as Markers.moved_to sorts
+    coast = np.concatenate([np.zeros(len(kept), int), previous.coast[found] + 1])[order]
+    age = np.concatenate([age, previous.age[found]])[order]
+    return Tracked(joined.moved_to(joined.xy), age, coast, int(on_static.sum()), still, static)
