@@ -209,3 +209,17 @@ def test_tracking_finds_more_markers_on_the_phantom():
                     cutoff_mm=5.0).totals
     assert on.recall >= off.recall + 0.03  # measured: 0.81 -> 0.92
     assert on.precision >= off.precision - 0.03
+
+
+def test_recovered_markers_are_drawn_apart():
+    from utmr.pipeline.result import MARKER_COLOR, RECOVERED_COLOR, draw_markers
+
+    image = np.full((20, 30), 100, np.uint8)
+    rgb = draw_markers(image, np.array([[5.0, 10.0], [20.0, 10.0]]), recovered=np.array([False, True]))
+
+    def near(pixel, color):
+        return np.abs(pixel.astype(int) - color).max() <= 3
+
+    assert near(rgb[10, 5], MARKER_COLOR) and near(rgb[7, 8], (100, 100, 100))  # an upright cross
+    assert near(rgb[10, 20], RECOVERED_COLOR) and near(rgb[8, 18], RECOVERED_COLOR)  # a diagonal one
+    assert near(rgb[10, 23], (100, 100, 100))

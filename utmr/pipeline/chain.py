@@ -556,7 +556,8 @@ class Chain:
             "masked": lambda: m.masked,
             "second_pass": lambda: outs["second_pass"].value,
             "candidates": lambda: draw_candidates(image, markers.Candidates.concat(template_c, blob_c)),
-            "markers": lambda: draw_markers(image, found.xy, None if fitted is None else fitted.tip_xy),
+            "markers": lambda: draw_markers(image, found.xy, None if fitted is None else fitted.tip_xy,
+                                            recovered=tracked.coast > 0),
             "overlay": overlay,
         })
         reasons = {name: outs[name].reason for name in STAGE_NAMES if outs[name].reason}

@@ -42,6 +42,7 @@ TEMPLATE_COLORS = ((0, 200, 255), (255, 170, 0), (220, 80, 255), (60, 255, 140))
 BLOB_COLOR = (255, 70, 70)
 DOG_COLOR = (255, 255, 60)
 MARKER_COLOR = (255, 230, 0)
+RECOVERED_COLOR = (0, 255, 160)  # markers the tracking stage recovered from the previous frame
 TIP_COLOR = (255, 40, 40)
 _SHIFT = 4
 _ONE = 1 << _SHIFT
@@ -91,12 +92,19 @@ def draw_candidates(image_u8: np.ndarray, candidates: Candidates) -> np.ndarray:
     return rgb
 
 
-def draw_markers(image_u8: np.ndarray, markers_xy: np.ndarray, tip_xy=None) -> np.ndarray:
-    """RGB picture of ``image_u8`` with a cross on each marker and a circle on the tip."""
+def draw_markers(image_u8: np.ndarray, markers_xy: np.ndarray, tip_xy=None, recovered=None) -> np.ndarray:
+    """RGB picture of ``image_u8`` with a cross on each marker (a diagonal one in
+    :data:`RECOVERED_COLOR` where ``recovered`` ((m,) bool) says the tracking stage recovered it
+    from the previous frame) and a circle on the tip."""
     rgb = cv2.cvtColor(image_u8, cv2.COLOR_GRAY2RGB)
     arm = 3 * _ONE
-    for xy in markers_xy:
+    flags = np.zeros(len(markers_xy), bool) if recovered is None else np.asarray(recovered, bool)
+    for xy, flag in zip(markers_xy, flags):
         x, y = _pt(xy)
+        if flag:
+            cv2.line(rgb, (x - arm, y - arm), (x + arm, y + arm), RECOVERED_COLOR, 1, cv2.LINE_AA, _SHIFT)
+            cv2.line(rgb, (x - arm, y + arm), (x + arm, y - arm), RECOVERED_COLOR, 1, cv2.LINE_AA, _SHIFT)
+            continue
         cv2.line(rgb, (x - arm, y), (x + arm, y), MARKER_COLOR, 1, cv2.LINE_AA, _SHIFT)
         cv2.line(rgb, (x, y - arm), (x, y + arm), MARKER_COLOR, 1, cv2.LINE_AA, _SHIFT)
     if tip_xy is not None:
