@@ -85,14 +85,31 @@ def _nearest_px(points: np.ndarray, others: np.ndarray) -> np.ndarray:
     return np.hypot(points[:, None, 0] - others[None, :, 0], points[:, None, 1] - others[None, :, 1]).min(axis=1)
 
 
+def _median_shift(moves: np.ndarray) -> np.ndarray:
+    """The per-axis median of the displacements ``moves`` (k, 2); zero for fewer than two."""
+    if len(moves) < 2:
+        return np.zeros(2)
+    ordered = np.sort(moves, axis=0)
+    half = len(ordered) // 2
+    return ordered[half] if len(ordered) % 2 else 0.5 * (ordered[half - 1] + ordered[half])
+
+
+def _still_of(current_xy: np.ndarray, ib: np.ndarray, moves: np.ndarray, *, still_px: float,
+              moved_px: float) -> np.ndarray:
+    """The paired detections ``current_xy[ib]`` whose displacement ``moves`` is at most
+    ``still_px`` while :data:`MIN_MOVING_PAIRS` or more moved ``moved_px`` or more."""
+    moved = np.hypot(moves[:, 0], moves[:, 1])
+    if (moved >= moved_px).sum() < MIN_MOVING_PAIRS:
+        return np.zeros((0, 2))
+    return current_xy[ib[moved <= still_px]]
+
+
 def wire_shift(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: float) -> np.ndarray:
     """The wire's shift (px, [dx, dy]) from the previous frame to this one: the median
     displacement of the markers paired (mutual nearest, at most ``match_px`` apart) between
     ``previous_xy`` and ``current_xy``; zero with fewer than two pairs."""
     ia, ib = _pairs(previous_xy, current_xy, match_px)
-    if len(ia) < 2:
-        return np.zeros(2)
-    return np.median(current_xy[ib] - previous_xy[ia], axis=0)
+    return _median_shift(current_xy[ib] - previous_xy[ia])
 
 
 def still_sightings(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: float, still_px: float,
@@ -101,10 +118,7 @@ def still_sightings(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px
     ``previous_xy`` while at least :data:`MIN_MOVING_PAIRS` others moved ``moved_px`` or more
     (pairs: mutual nearest, at most ``match_px`` apart) — (k, 2) [x, y] px."""
     ia, ib = _pairs(previous_xy, current_xy, match_px)
-    moved = np.hypot(*(current_xy[ib] - previous_xy[ia]).T) if len(ia) else np.zeros(0)
-    if (moved >= moved_px).sum() < MIN_MOVING_PAIRS:
-        return np.zeros((0, 2))
-    return current_xy[ib[moved <= still_px]]
+    return _still_of(current_xy, ib, current_xy[ib] - previous_xy[ia], still_px=still_px, moved_px=moved_px)
 
 
 def static_voids(still_xy: np.ndarray, *, reach_px: float, confirm: int) -> np.ndarray:
@@ -146,15 +160,17 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
         return Tracked(markers, nothing + 1, nothing, 0, still, static_voids(still, reach_px=static_reach_px,
                                                                  confirm=static_confirm))
     before = previous.markers
-    still = np.vstack([still, still_sightings(before.xy, markers.xy, match_px=match_px, still_px=still_px,
-                                              moved_px=moved_px)])[-MAX_SIGHTINGS:]
+    ia, ib = _pairs(before.xy, markers.xy, match_px)
+    moves = markers.xy[ib] - before.xy[ia]
+    still = np.vstack([still, _still_of(markers.xy, ib, moves, still_px=still_px, moved_px=moved_px)])
+    still = still[-MAX_SIGHTINGS:]
     static = static_voids(still, reach_px=static_reach_px, confirm=static_confirm)
     on_static = _nearest_px(markers.xy, static) <= static_reach_px
     kept = markers.subset(~on_static)
-    predicted = before.xy + wire_shift(before.xy, markers.xy, match_px=match_px)
+    predicted = before.xy + _median_shift(moves)
     age = np.ones(len(kept), int)
-    ia, ib = _pairs(predicted, kept.xy, gate_px)
-    age[ib] += previous.age[ia]
+    followed, now = _pairs(predicted, kept.xy, gate_px)
+    age[now] += previous.age[followed]
     missing = np.flatnonzero((_nearest_px(predicted, kept.xy) > gate_px) & (previous.coast < max_coast)
                              & (previous.age >= min_age))
     h, w = lumen.shape
