@@ -176,7 +176,9 @@ def test_frame_entry_and_result_fields():
     result = Chain().run(tube_frame(), spacing_mm=(0.5, 0.5), frame_index=7)
     entry = result.to_frame_entry()
     assert result.frame_index == 7 and result.params == Params.defaults()
-    assert set(entry) == {"points", "confidence", "tip", "spline", "wall_distance_mm", "tip_angle_deg", "seconds"}
+    assert set(entry) == {"points", "confidence", "recovered", "tip", "spline", "wall_distance_mm", "tip_angle_deg",
+                          "seconds"}
+    assert entry["recovered"] == [False] * len(entry["points"])
     assert entry["points"][0] == entry["tip"] and len(entry["points"]) == len(DOTS)
     assert len(entry["spline"]) == len(entry["wall_distance_mm"]) == 41
     assert entry["seconds"] > 0 and len(entry["confidence"]) == len(DOTS)

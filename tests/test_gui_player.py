@@ -433,3 +433,26 @@ def test_score_marks_are_redrawn_with_the_frame(scored_player, qtbot):
     assert view.layer_items(STATUS_LAYER)
     scored_player.processCheck.setChecked(False)  # no detections shown, no marks
     assert view.layer_items(STATUS_LAYER) == []
+
+
+def test_chain_runner_keeps_the_tracking_prior_unless_detection_parameters_change():
+    from utmr.gui.latest import ChainRequest
+    from utmr.gui.player_page import ChainRunner
+    from utmr.pipeline import apply_overrides, load_preset
+
+    scan = generate_phantom("low_contrast", seed=1, n_frames=4).to_scan()
+    params = load_preset(preset_path("phantom"))
+    runner = ChainRunner()
+
+    def run(frame, p):
+        return runner(ChainRequest(0, 1, frame, scan.display(frame), scan.pixel_spacing_mm, p))
+
+    for frame in range(3):
+        in_order = run(frame, params)
+    assert "tracking" not in in_order.reasons
+    cosmetic = run(2, apply_overrides(params, ["risk.safe_mm=6"]))  # the risk colours: same prior
+    assert "tracking" not in cosmetic.reasons
+    assert cosmetic.detected_xy == pytest.approx(in_order.detected_xy)
+    detection = run(2, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"]))
+    assert detection.reasons["tracking"] == "no previous frame: nothing to track"  # tracked afresh from here
+    assert "tracking" not in run(3, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"])).reasons

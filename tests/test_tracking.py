@@ -223,3 +223,25 @@ def test_recovered_markers_are_drawn_apart():
     assert near(rgb[10, 5], MARKER_COLOR) and near(rgb[7, 8], (100, 100, 100))  # an upright cross
     assert near(rgb[10, 20], RECOVERED_COLOR) and near(rgb[8, 18], RECOVERED_COLOR)  # a diagonal one
     assert near(rgb[10, 23], (100, 100, 100))
+
+
+def test_a_tip_flexing_while_the_shaft_holds_still_is_not_the_wire_moving():
+    shaft = np.array([[20.0, 10.0], [20.0, 20.0], [20.0, 30.0], [20.0, 40.0]])
+    tip_before, tip_after = np.array([[30.0, 48.0], [38.0, 50.0]]), np.array([[32.0, 48.0], [40.0, 50.0]])
+    before, after = np.vstack([shaft, tip_before]), np.vstack([shaft, tip_after])
+    assert len(still_sightings(before, after, match_px=4.0, still_px=0.7, moved_px=1.5)) == 0
+    pushed = np.vstack([shaft[:1], shaft[1:] + [0.0, 2.0], tip_after])  # most markers moved: one stayed
+    assert still_sightings(before, pushed, match_px=4.0, still_px=0.7, moved_px=1.5) == pytest.approx(shaft[:1])
+
+
+def test_the_tracks_key_covers_what_recovery_copies():
+    a = _track(STRONG, size=[3, 3, 3])
+    b = _track(STRONG, size=[3, 3, 9])
+    assert a.key != b.key and a.key == _track(STRONG, size=[3, 3, 3]).key
+
+
+def test_detections_file_flags_recovered_points():
+    scan, params = _tracking_chain_frames()
+    frames = detect_scan(scan, params).frames
+    assert all(len(f.extra["recovered"]) == len(f.points) for f in frames)
+    assert not any(frames[0].extra["recovered"]) and any(any(f.extra["recovered"]) for f in frames[1:])

@@ -243,3 +243,24 @@ def test_tune_command_refusals(scan_and_truth, tmp_path, capsys):
     assert "--budget" in capsys.readouterr().err
     assert main(["tune", str(folder), str(tmp_path / "missing.json")]) == 1
     assert "missing.json" in capsys.readouterr().err
+
+
+def test_tuner_scores_the_tracking_chain_as_detect_scan_runs_it():
+    import copy
+
+    from utmr.compare.scoring import score_run
+    from utmr.phantom import generate_phantom
+    from utmr.pipeline import detect_scan, load_preset
+    from utmr.pipeline.tuning import Objective, TuneCase, _Runner
+    from utmr.points import UNLABELLED
+    from utmr.resources import preset_path
+
+    phantom = generate_phantom("low_contrast", seed=1, n_frames=12)
+    scan, truth = phantom.to_scan(), copy.deepcopy(phantom.truth_points())
+    for k in range(1, truth.n_frames, 2):  # every other frame unlabelled: tracking needs them run anyway
+        truth.frames[k].status = UNLABELLED
+    params = load_preset(preset_path("phantom"))
+    assert params.enabled("tracking")
+    _, (case,) = _Runner([TuneCase.from_scan(scan, truth)], Objective(), 10, None, None)._score(params)
+    whole = score_run(truth, detect_scan(scan, params), cutoff_mm=5.0).totals
+    assert (case.n_correct, case.n_detections) == (whole.n_correct, whole.n_detections)

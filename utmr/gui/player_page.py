@@ -54,7 +54,7 @@ from utmr.pipeline.markers import cut_template
 from utmr.pipeline.params import Params, PresetError, load_preset
 from utmr.pipeline.result import IMAGE_NAMES, FrameResult
 from utmr.pipeline.risk import BOX_RGB, MARKER_RGB, MIN_RGB
-from utmr.pipeline.schema import SCHEMA
+from utmr.pipeline.schema import SCHEMA, STAGE_NAMES
 from utmr.pipeline.slicing import log_histogram
 from utmr.pipeline.tracking import Track
 from utmr.points import save_points
@@ -65,6 +65,8 @@ MAX_TICK_MS = 20
 FPS_REFRESH_S = 0.25
 SEED_RGB = (255, 0, 255)
 DEFAULT_STAGE = "overlay"
+TRACKED_STAGES = STAGE_NAMES[: STAGE_NAMES.index("tracking") + 1]
+"""The stages whose parameters a frame's tracking prior depends on."""
 
 
 def _param_of_kind(kind: str):
@@ -76,23 +78,24 @@ def _param_of_kind(kind: str):
 class ChainRunner:
     """Runs requests on one :class:`Chain` (in the worker thread only; it keeps the cache).
 
-    Each frame's tracking prior is the track of the last run of the frame before it, with the
-    same parameters, on the same scan: played in order, every frame has its prior; after a
-    parameter change the frames are tracked afresh from the frame shown."""
+    Each frame's tracking prior is the track of the last run of the frame before it on the same
+    scan with the same detection parameters (the stages up to the tracking stage): frames
+    played in order, none skipped, each have their prior; after a change to those parameters,
+    or a jump, the frames are tracked afresh from the frame shown."""
 
     def __init__(self) -> None:
         self.chain = Chain()
-        self.tracks: dict[tuple, Track] = {}
-        self._tracks_for = None
+        self.tracks: dict[int, Track] = {}
+        self._tracks_for: tuple | None = None
 
     def __call__(self, request: ChainRequest) -> FrameResult:
-        if self._tracks_for != request.params:
+        detection = (request.scan_key,) + tuple(request.params.stage_key(name) for name in TRACKED_STAGES)
+        if self._tracks_for != detection:
             self.tracks.clear()
-            self._tracks_for = request.params
-        previous = self.tracks.get((request.scan_key, request.frame - 1))
+            self._tracks_for = detection
         result = self.chain.run(request.image, spacing_mm=request.spacing_mm, frame_index=request.frame,
-                                params=request.params, previous=previous)
-        self.tracks[(request.scan_key, request.frame)] = result.track
+                                params=request.params, previous=self.tracks.get(request.frame - 1))
+        self.tracks[request.frame] = result.track
         for name in request.prepare:
             result.images[name]
         return result

@@ -431,6 +431,8 @@ class Chain:
             min_roundness=g["refine_min_roundness"], radius_px=g["refine_radius_px"],
             ring_width_px=g["refine_ring_width_px"], still_px=s["still_px"], moved_px=s["moved_px"],
             static_reach_px=s["static_reach_px"], static_confirm=s["static_confirm"])
+        if outs["mask"].value.lumen is None:
+            return _Out(tracked, "no vessel mask: nothing to track in")
         if previous is None:
             return _Out(tracked, "no previous frame: nothing to track")
         empty = tracked.dropped and not len(tracked.markers)

@@ -231,7 +231,8 @@ class FrameResult:
 
     def to_frame_entry(self) -> dict[str, Any]:
         """The per-frame keys of a detections file: ``points`` (:attr:`detected_xy`, those on
-        the wire first, from the tip), ``confidence`` (their scores), ``tip``, ``spline``,
+        the wire first, from the tip), ``confidence`` (their scores), ``recovered`` (per point:
+        recovered by the tracking stage from the previous frame rather than detected), ``tip``, ``spline``,
         ``wall_distance_mm`` (per spline sample; ``None`` where no wall was hit),
         ``tip_angle_deg`` and ``seconds`` (the chain's time). Missing results are ``None``
         (lists: empty)."""
@@ -241,6 +242,7 @@ class FrameResult:
         return {
             "points": _xy_list(points),
             "confidence": _finite_list(confidence),
+            "recovered": [] if self.recovered is None else [bool(v) for v in self.recovered[self.wire_markers]],
             "tip": None if self.wire is None else [float(v) for v in self.wire.tip_xy],
             "spline": [] if self.wire is None else _xy_list(self.wire.spline_xy),
             "wall_distance_mm": [] if self.walls is None else _finite_list(self.walls.distance_mm),

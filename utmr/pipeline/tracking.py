@@ -9,8 +9,8 @@ own path when pushed or pulled, and holds still in between. Two things follow, b
   placed at its void's detrended dark centroid (:func:`utmr.pipeline.subpixel.detrended_centroid`)
   and kept when the void is deep enough in units of the local noise: a weaker test than the
   detectors' own, since the position is known in advance.
-* **Static voids.** A dark spot that stays put while the wire's markers move is not on the
-  wire (an air bubble, a clip). Each such sighting is remembered for the rest of the scan;
+* **Static voids.** A dark spot that stays put while most of the wire's markers move is not on
+  the wire (an air bubble, a clip). Each such sighting is remembered for the rest of the scan;
   detections where a spot was sighted ``confirm`` times or more are dropped (the newest
   :data:`MAX_SIGHTINGS` sightings count).
 
@@ -27,7 +27,8 @@ import numpy as np
 from utmr.pipeline import subpixel
 from utmr.pipeline.grouping import Markers
 
-MIN_MOVING_PAIRS = 2  # markers that must be seen moving before a mark staying put counts as static
+MIN_MOVING_PAIRS = 2  # markers that must be seen moving (and at least half of those paired) before
+# a mark staying put counts as static: a tip flexing while the shaft holds still is not the wire moving
 MAX_SIGHTINGS = 200  # the newest sightings of spots staying put that a track keeps
 
 
@@ -48,7 +49,8 @@ class Track:
     @property
     def key(self) -> tuple:
         """A value that changes whenever what the next frame reads from this track changes."""
-        return (self.frame_index, self.markers.xy.tobytes(), self.markers.score.tobytes(),
+        size = b"" if self.markers.size_px is None else self.markers.size_px.tobytes()
+        return (self.frame_index, self.markers.xy.tobytes(), self.markers.score.tobytes(), size,
                 self.age.tobytes(), self.coast.tobytes(), self.still_xy.tobytes())
 
 
@@ -97,9 +99,11 @@ def _median_shift(moves: np.ndarray) -> np.ndarray:
 def _still_of(current_xy: np.ndarray, ib: np.ndarray, moves: np.ndarray, *, still_px: float,
               moved_px: float) -> np.ndarray:
     """The paired detections ``current_xy[ib]`` whose displacement ``moves`` is at most
-    ``still_px`` while :data:`MIN_MOVING_PAIRS` or more moved ``moved_px`` or more."""
+    ``still_px`` while :data:`MIN_MOVING_PAIRS` or more, and at least half of the pairs, moved
+    ``moved_px`` or more."""
     moved = np.hypot(moves[:, 0], moves[:, 1])
-    if (moved >= moved_px).sum() < MIN_MOVING_PAIRS:
+    moving = int((moved >= moved_px).sum())
+    if moving < MIN_MOVING_PAIRS or 2 * moving < len(moved):
         return np.zeros((0, 2))
     return current_xy[ib[moved <= still_px]]
 
@@ -115,8 +119,9 @@ def wire_shift(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: flo
 def still_sightings(previous_xy: np.ndarray, current_xy: np.ndarray, *, match_px: float, still_px: float,
                     moved_px: float) -> np.ndarray:
     """The detections of ``current_xy`` that stayed within ``still_px`` of where they were in
-    ``previous_xy`` while at least :data:`MIN_MOVING_PAIRS` others moved ``moved_px`` or more
-    (pairs: mutual nearest, at most ``match_px`` apart) — (k, 2) [x, y] px."""
+    ``previous_xy`` while at least :data:`MIN_MOVING_PAIRS` others, and at least half of the
+    pairs, moved ``moved_px`` or more (pairs: mutual nearest, at most ``match_px`` apart) —
+    (k, 2) [x, y] px."""
     ia, ib = _pairs(previous_xy, current_xy, match_px)
     return _still_of(current_xy, ib, current_xy[ib] - previous_xy[ia], still_px=still_px, moved_px=moved_px)
 

@@ -299,10 +299,10 @@ class _Runner:
             chains = self.chains[case_index]
             found = []
             previous = None  # the tracking prior: the last frame's track, frames in order
+            tracked = params.enabled("tracking")  # then unlabelled frames run too, for their track
             for i, (frame, truth_frame) in enumerate(zip(case.frames, case.truth.frames)):
-                if not truth_frame.labelled:
+                if not truth_frame.labelled and not tracked:
                     found.append(np.zeros((0, 2)))
-                    previous = None
                     continue
                 self._check_cancel()
                 if chains[i] is None:
