@@ -67,8 +67,10 @@ def timing(label: str, frames: list[np.ndarray], spacing, params, repeat: int, c
     per_stage = {name: [] for name in STAGE_NAMES}
     totals, renders, wires = [], [], 0
     for _ in range(repeat):
-        for frame in frames:
-            result = chain.run(frame, spacing_mm=spacing)
+        result = None
+        for index, frame in enumerate(frames):  # in order, each with the last one's track
+            result = chain.run(frame, spacing_mm=spacing, frame_index=index,
+                               previous=None if result is None else result.track)
             for name, ms in result.timings_ms.items():
                 per_stage[name].append(ms)
             totals.append(result.total_ms)
