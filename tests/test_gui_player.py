@@ -454,5 +454,5 @@ def test_chain_runner_keeps_the_tracking_prior_unless_detection_parameters_chang
     assert "tracking" not in cosmetic.reasons
     assert cosmetic.detected_xy == pytest.approx(in_order.detected_xy)
     detection = run(2, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"]))
-    assert detection.reasons["tracking"] == "no previous frame: nothing to track"  # tracked afresh from here
+    assert detection.reasons["tracking"] == "no previous frame"  # tracked afresh from here
     assert "tracking" not in run(3, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"])).reasons

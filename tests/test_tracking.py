@@ -178,11 +178,11 @@ def test_chain_takes_the_previous_track_only_for_the_next_frame():
     scan, params = _tracking_chain_frames()
     chain = Chain(params)
     first = chain.run(scan.display(0), spacing_mm=scan.pixel_spacing_mm, frame_index=0)
-    assert first.reasons["tracking"] == "no previous frame: nothing to track"
+    assert first.reasons["tracking"] == "no previous frame"
     assert first.track is not None and first.track.frame_index == 0
     assert len(first.track.markers) == len(first.detected_xy)
     skipped = chain.run(scan.display(2), spacing_mm=scan.pixel_spacing_mm, frame_index=2, previous=first.track)
-    assert skipped.reasons["tracking"] == "no previous frame: nothing to track"
+    assert skipped.reasons["tracking"] == "no previous frame"
     second = chain.run(scan.display(1), spacing_mm=scan.pixel_spacing_mm, frame_index=1, previous=first.track)
     assert "tracking" not in second.reasons
     again = chain.run(scan.display(1), spacing_mm=scan.pixel_spacing_mm, frame_index=1, previous=first.track)

@@ -434,7 +434,7 @@ class Chain:
         if outs["mask"].value.lumen is None:
             return _Out(tracked, "no vessel mask: nothing to track in")
         if previous is None:
-            return _Out(tracked, "no previous frame: nothing to track")
+            return _Out(tracked, "no previous frame")
         empty = tracked.dropped and not len(tracked.markers)
         return _Out(tracked, "every marker lay on a static void" if empty else None)
 
