@@ -57,9 +57,9 @@ class Track:
 @dataclass(frozen=True)
 class Tracked:
     """The tracking stage's result: the ``markers`` to fit the wire to, for each its ``age``
-    and ``coast`` (as in :class:`Track`; a coast of 0: detected in this frame), how many detections were ``dropped`` on static voids, the ``still_xy``
-    sightings so far (for the next frame's :class:`Track`) and the ``static_xy`` (n, 2) voids
-    confirmed so far."""
+    and ``coast`` (as in :class:`Track`; a coast of 0: detected in this frame), how many
+    detections were ``dropped`` on static voids, the ``still_xy`` sightings so far (for the
+    next frame's :class:`Track`) and the ``static_xy`` (n, 2) voids confirmed so far."""
 
     markers: Markers
     age: np.ndarray
