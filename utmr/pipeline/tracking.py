@@ -139,9 +139,8 @@ def static_voids(still_xy: np.ndarray, *, reach_px: float, confirm: int) -> np.n
 def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *, lumen: np.ndarray | None,
                   match_px: float = 4.0, gate_px: float = 3.0, min_peak: float = 1.0, min_mean: float = 0.5,
                   min_age: int = 2, max_coast: int = 20, min_roundness: float = 0.0, radius_px: float = 1.5,
-                  ring_width_px: float = 2.2,
-                  still_px: float = 0.7, moved_px: float = 1.5, static_reach_px: float = 1.5,
-                  static_confirm: int = 2) -> Tracked:
+                  ring_width_px: float = 2.2, still_px: float = 0.7, moved_px: float = 1.5,
+                  static_reach_px: float = 1.5, static_confirm: int = 2) -> Tracked:
     """This frame's ``markers`` with the ``previous`` frame's :class:`Track` as a prior.
 
     ``image`` is the input frame and ``lumen`` the vessel mask (2-D bool) the voids are
