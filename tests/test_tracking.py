@@ -153,17 +153,18 @@ def test_without_a_previous_track_or_lumen_the_markers_pass_through():
 def test_placement_contrast_in_noise_units():
     image, lumen = _frame([], [], noise=0.0)
     image[40, 50] -= 60.0  # a one-pixel void on a flat lumen: no residuals, the noise is the floor
-    flat = detrended_centroid(image, [[50.0, 40.0]], lumen=lumen, radius_px=1.5)
+    flat = detrended_centroid(image, [[50.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
     assert flat.xy[0] == pytest.approx([50.0, 40.0])
     assert flat.peak_contrast[0] == pytest.approx(60.0 / NOISE_FLOOR)
     assert flat.mean_contrast[0] == pytest.approx(60.0 / 13 / NOISE_FLOOR)  # 13 pixels within 2 px
     noisy, _ = _frame([FAINT], [60.0], noise=6.0, seed=3)
-    placed = detrended_centroid(noisy, FAINT[None], lumen=lumen, radius_px=1.5)
+    placed = detrended_centroid(noisy, FAINT[None], lumen=lumen, radius_px=1.5, contrast=True)
     assert 7.0 < placed.peak_contrast[0] < 13.0  # about 60 / 6
     assert 0.3 * placed.peak_contrast[0] < placed.mean_contrast[0] < placed.peak_contrast[0]
-    nothing = detrended_centroid(noisy, [[30.0, 45.0]], lumen=lumen, radius_px=1.5)
+    nothing = detrended_centroid(noisy, [[30.0, 45.0]], lumen=lumen, radius_px=1.5, contrast=True)
     assert nothing.mean_contrast[0] < 1.5
-    border = detrended_centroid(noisy, [[1.0, 1.0]], lumen=lumen, radius_px=1.5)
+    border = detrended_centroid(noisy, [[1.0, 1.0]], lumen=lumen, radius_px=1.5, contrast=True)
+    assert detrended_centroid(noisy, FAINT[None], lumen=lumen).peak_contrast is None  # only when asked
     assert np.isnan(border.peak_contrast[0]) and np.isnan(border.mean_contrast[0])  # no lumen there
 
 

@@ -84,16 +84,16 @@ class Placement:
     plane at the darkest pixel and on average over the lumen pixels within ``radius_px`` + 0.5
     px of the new position, in units of the noise (the standard deviation of the ring's
     residuals about the plane, at least :data:`NOISE_FLOOR` gray levels); NaN where no plane
-    was fitted."""
+    was fitted; ``None`` unless asked for."""
 
     xy: np.ndarray
     roundness: np.ndarray
-    peak_contrast: np.ndarray
-    mean_contrast: np.ndarray
+    peak_contrast: np.ndarray | None = None
+    mean_contrast: np.ndarray | None = None
 
 
 def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, radius_px: float = 1.5,
-                       ring_width_px: float = 2.2) -> Placement:
+                       ring_width_px: float = 2.2, contrast: bool = False) -> Placement:
     """Markers ``xy`` ((m, 2) [x, y] px) moved to their voids' detrended dark centroids in
     ``image`` (2-D, any numeric type).
 
@@ -109,7 +109,7 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     keeps its position when its ring holds fewer than :data:`MIN_RING_PX` lumen pixels or
     nothing in reach lies below the plane. Pixels beyond the frame count as outside the lumen.
     Returns the new positions (float64) with the roundness of the weights of the last pass and
-    the void's contrast there (:class:`Placement`).
+    (with ``contrast``) the void's contrast there (:class:`Placement`).
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     image = np.asarray(image)
@@ -120,7 +120,8 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         raise ValueError(f"need radius_px > 0 and ring_width_px >= 1, got {radius_px} and {ring_width_px} px")
     ring_px = radius_px + 0.5 + ring_width_px
     if len(xy) == 0:
-        return Placement(xy.copy(), np.zeros(0), np.zeros(0), np.zeros(0))
+        none = np.zeros(0) if contrast else None
+        return Placement(xy.copy(), np.zeros(0), none, none)
     reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
     offsets = square_offsets(reach)[4]
     terms = _moment_terms(reach)
@@ -155,6 +156,8 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
         if converged:
             break
     placed = pixel + here
+    if not contrast:
+        return Placement(placed, _roundness(moments, move))
     peak, mean = _contrast(below, inside & (_distances(offsets, here) <= radius_px + 0.5), ring, fitted)
     return Placement(placed, _roundness(moments, move), peak, mean)
 

@@ -185,7 +185,7 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
     xy = np.zeros((0, 2))
     if len(inside):
         placed = subpixel.detrended_centroid(image, predicted[inside], lumen=lumen, radius_px=radius_px,
-                                             ring_width_px=ring_width_px)
+                                             ring_width_px=ring_width_px, contrast=True)
         col = np.clip(np.rint(placed.xy[:, 0]).astype(int), 0, w - 1)
         row = np.clip(np.rint(placed.xy[:, 1]).astype(int), 0, h - 1)
         good = (lumen[row, col] & (placed.peak_contrast >= min_peak) & (placed.mean_contrast >= min_mean)
