@@ -166,6 +166,28 @@ def test_placement_contrast_in_noise_units():
     border = detrended_centroid(noisy, [[1.0, 1.0]], lumen=lumen, radius_px=1.5, contrast=True)
     assert detrended_centroid(noisy, FAINT[None], lumen=lumen).peak_contrast is None  # only when asked
     assert np.isnan(border.peak_contrast[0]) and np.isnan(border.mean_contrast[0])  # no lumen there
+    assert np.isnan(border.peak_depth[0])
+
+
+def test_placement_depth_is_a_fraction_of_the_lumens_level():
+    image, lumen = _frame([], [], noise=0.0)
+    yy, xx = np.mgrid[: SHAPE[0], : SHAPE[1]]
+    image += 0.5 * (xx - 50.0)  # a sloping lumen: the plane's level at the void is still LEVEL
+    image[40, 50] -= 60.0
+    placed = detrended_centroid(image, [[50.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
+    assert placed.peak_depth[0] == pytest.approx(60.0 / LEVEL)
+    dark = detrended_centroid(image - LEVEL - 100.0, [[50.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
+    assert np.isnan(dark.peak_depth[0])  # the plane lies below zero there: no level to divide by
+
+
+def test_recovery_needs_a_void_deep_enough_for_its_lumen():
+    depth = 0.15 * LEVEL  # 15 % of the lumen's level, 10 noise sd
+    image, lumen = _frame(np.vstack([STRONG, FAINT]), [80, 80, 80, depth])
+    previous = _track(np.vstack([STRONG, FAINT]))
+    for min_depth, expected in ((0.0, 4), (0.08, 4), (0.25, 3)):
+        out = track_markers(image, _markers(STRONG), previous, lumen=lumen, min_peak=0.0, min_mean=0.0,
+                            min_depth=min_depth)
+        assert len(out.markers) == expected, min_depth
 
 
 def _tracking_chain_frames():

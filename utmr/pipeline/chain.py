@@ -426,8 +426,8 @@ class Chain:
         s, g = p["tracking"], p["grouping"]
         tracked = tracking.track_markers(
             outs["input"].value, found, previous, lumen=outs["mask"].value.lumen, match_px=s["match_px"],
-            gate_px=s["gate_px"], min_peak=s["min_peak"], min_mean=s["min_mean"], min_age=s["min_age"],
-            max_coast=s["max_coast"],
+            gate_px=s["gate_px"], min_peak=s["min_peak"], min_mean=s["min_mean"], min_depth=s["min_depth"],
+            min_age=s["min_age"], max_coast=s["max_coast"],
             min_roundness=g["refine_min_roundness"], radius_px=g["refine_radius_px"],
             ring_width_px=g["refine_ring_width_px"], still_px=s["still_px"], moved_px=s["moved_px"],
             static_reach_px=s["static_reach_px"], static_confirm=s["static_confirm"])

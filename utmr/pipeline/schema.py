@@ -544,6 +544,10 @@ SCHEMA: tuple[Stage, ...] = (
                _p("min_mean", "float", 0.5, 0.0, 10.0, 0.1, unit="noise sd",
                  help="Recovery: the void's mean depth below the plane over the placement's "
                       "disc, in noise units."),
+               _p("min_depth", "float", 0.0, 0.0, 1.0, 0.01, required=False,
+                 help="Recovery: the void's darkest pixel at least this fraction of the lumen's "
+                      "level below the plane (a void the wire still makes, not a faint trace of a "
+                      "marker leaving the slice); 0 is no test."),
                _p("min_age", "int", 2, 1, 20, 1, unit="frames",
                  help="Recovery: only markers detected in at least this many frames (followed from "
                       "frame to frame) are looked for once missing."),

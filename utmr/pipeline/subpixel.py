@@ -84,12 +84,15 @@ class Placement:
     plane at the darkest pixel and on average over the lumen pixels within ``radius_px`` + 0.5
     px of the new position, in units of the noise (the standard deviation of the ring's
     residuals about the plane, at least :data:`NOISE_FLOOR` gray levels); NaN where no plane
-    was fitted; ``None`` unless asked for."""
+    was fitted; ``None`` unless asked for. ``peak_depth`` (m,) is the same darkest pixel's
+    depth below the plane as a fraction of the plane's level at the new position (NaN where no
+    plane was fitted or its level there is not positive; ``None`` unless asked for)."""
 
     xy: np.ndarray
     roundness: np.ndarray
     peak_contrast: np.ndarray | None = None
     mean_contrast: np.ndarray | None = None
+    peak_depth: np.ndarray | None = None
 
 
 def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, radius_px: float = 1.5,
@@ -121,7 +124,7 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     ring_px = radius_px + 0.5 + ring_width_px
     if len(xy) == 0:
         none = np.zeros(0) if contrast else None
-        return Placement(xy.copy(), np.zeros(0), none, none)
+        return Placement(xy.copy(), np.zeros(0), none, none, none)
     reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
     offsets = square_offsets(reach)[4]
     terms = _moment_terms(reach)
@@ -158,14 +161,18 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     placed = pixel + here
     if not contrast:
         return Placement(placed, _roundness(moments, move))
-    peak, mean = _contrast(below, inside & (_distances(offsets, here) <= radius_px + 0.5), ring, fitted)
-    return Placement(placed, _roundness(moments, move), peak, mean)
+    level = plane[:, 0] + plane[:, 1] * here[:, 0] + plane[:, 2] * here[:, 1]
+    peak, mean, depth = _contrast(below, inside & (_distances(offsets, here) <= radius_px + 0.5), ring, fitted,
+                                  level)
+    return Placement(placed, _roundness(moments, move), peak, mean, depth)
 
 
-def _contrast(below: np.ndarray, disc: np.ndarray, ring: np.ndarray, fitted: np.ndarray):
+def _contrast(below: np.ndarray, disc: np.ndarray, ring: np.ndarray, fitted: np.ndarray, level: np.ndarray):
     """Peak and mean of ``below`` (m, k: plane minus image) over ``disc`` (m, k bool), in units
     of the residuals' standard deviation over ``ring`` (m, k weights 0/1; three degrees of
-    freedom go to the plane), NaN where not ``fitted`` or the disc is empty."""
+    freedom go to the plane), and the peak as a fraction of the plane's ``level`` (m,) at the
+    marker; NaN where not ``fitted``, the disc is empty or (the fraction) the level is not
+    positive."""
     n = ring.sum(axis=1)
     noise = np.sqrt((ring * below * below).sum(axis=1) / np.maximum(n - 3.0, 1.0))
     noise = np.maximum(noise, NOISE_FLOOR)
@@ -173,7 +180,9 @@ def _contrast(below: np.ndarray, disc: np.ndarray, ring: np.ndarray, fitted: np.
     ok = fitted & (count > 0)
     peak = np.where(disc, below, -np.inf).max(axis=1, initial=-np.inf)
     mean = np.where(disc, below, 0.0).sum(axis=1) / np.maximum(count, 1)
-    return np.where(ok, peak / noise, np.nan), np.where(ok, mean / noise, np.nan)
+    lit = ok & (level > 0.0)
+    depth = np.where(lit, peak / np.where(lit, level, 1.0), np.nan)
+    return np.where(ok, peak / noise, np.nan), np.where(ok, mean / noise, np.nan), depth
 
 
 def _roundness(moments: np.ndarray, placed: np.ndarray) -> np.ndarray:

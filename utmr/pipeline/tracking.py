@@ -138,7 +138,7 @@ def static_voids(still_xy: np.ndarray, *, reach_px: float, confirm: int) -> np.n
 
 def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *, lumen: np.ndarray | None,
                   match_px: float = 4.0, gate_px: float = 3.0, min_peak: float = 1.0, min_mean: float = 0.5,
-                  min_age: int = 2, max_coast: int = 20, min_roundness: float = 0.0, radius_px: float = 1.5,
+                  min_depth: float = 0.0, min_age: int = 2, max_coast: int = 20, min_roundness: float = 0.0, radius_px: float = 1.5,
                   ring_width_px: float = 2.2, still_px: float = 0.7, moved_px: float = 1.5,
                   static_reach_px: float = 1.5, static_confirm: int = 2) -> Tracked:
     """This frame's ``markers`` with the ``previous`` frame's :class:`Track` as a prior.
@@ -154,7 +154,8 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
     by :func:`~utmr.pipeline.subpixel.detrended_centroid` (``radius_px``, ``ring_width_px``)
     and kept when it lies in the lumen, not on a static void, at least ``gate_px`` from every
     other marker, with a peak contrast of ``min_peak`` and a mean contrast of ``min_mean``
-    noise standard deviations and a roundness of at least ``min_roundness``. A recovered
+    noise standard deviations, a peak depth of at least ``min_depth`` of the lumen's level
+    there (0: no test) and a roundness of at least ``min_roundness``. A recovered
     marker keeps the previous detection's score, size and age and has a ``count`` of 0. A
     detection within ``gate_px`` of a previous one's shifted position is that marker one frame
     older. Distances are px.
@@ -189,6 +190,7 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
         col = np.clip(np.rint(placed.xy[:, 0]).astype(int), 0, w - 1)
         row = np.clip(np.rint(placed.xy[:, 1]).astype(int), 0, h - 1)
         good = (lumen[row, col] & (placed.peak_contrast >= min_peak) & (placed.mean_contrast >= min_mean)
+                & ((min_depth <= 0.0) | (placed.peak_depth >= min_depth))
                 & ~(placed.roundness < min_roundness) & np.isfinite(placed.roundness)
                 & (_nearest_px(placed.xy, static) > static_reach_px) & (_nearest_px(placed.xy, kept.xy) > gate_px))
         chosen: list[int] = []
