@@ -51,7 +51,7 @@ def test_markers_found_where_placed_with_blobs():
     assert result.walls is not None and result.min_distance_mm is not None
     assert 0 < result.min_distance_mm < 18 * 0.5
     assert result.tip_angle is not None and result.risk_rgb.shape == (len(result.wire.spline_xy) - 1, 3)
-    assert set(result.reasons) == {"second_pass", "templates", "dog", "tracking"}
+    assert set(result.reasons) == {"second_pass", "templates", "dog", "motion", "tracking"}
 
 
 def test_blob_shape_maxima_reach_the_detector():
@@ -254,15 +254,16 @@ def test_bright_rim_growth_moves_the_walls_not_the_candidates():
 def test_candidates_image_colours_each_source():
     from utmr.pipeline.dog import DOG_SOURCE
     from utmr.pipeline.markers import BLOB_SOURCE, Candidates
-    from utmr.pipeline.result import BLOB_COLOR, DOG_COLOR, TEMPLATE_COLORS, draw_candidates
+    from utmr.pipeline.motion import MOTION_SOURCE
+    from utmr.pipeline.result import BLOB_COLOR, DOG_COLOR, MOTION_COLOR, TEMPLATE_COLORS, draw_candidates
 
     image = np.zeros((40, 60), np.uint8)
-    centres = np.array([[10.0, 20.0], [30.0, 20.0], [50.0, 20.0]])
-    cands = Candidates(xy=centres, score=np.ones(3), source=np.array([BLOB_SOURCE, DOG_SOURCE, 2]),
-                       size_px=np.full(3, 8.0))
-    assert len({DOG_COLOR, BLOB_COLOR, *TEMPLATE_COLORS}) == 6
+    centres = np.array([[8.0, 20.0], [22.0, 20.0], [36.0, 20.0], [50.0, 20.0]])
+    cands = Candidates(xy=centres, score=np.ones(4), source=np.array([BLOB_SOURCE, DOG_SOURCE, MOTION_SOURCE, 2]),
+                       size_px=np.full(4, 8.0))
+    assert len({DOG_COLOR, BLOB_COLOR, MOTION_COLOR, *TEMPLATE_COLORS}) == 7
     rgb = draw_candidates(image, cands).astype(int)
-    for (x, y), colour in zip(centres.astype(int), (BLOB_COLOR, DOG_COLOR, TEMPLATE_COLORS[2])):
+    for (x, y), colour in zip(centres.astype(int), (BLOB_COLOR, DOG_COLOR, MOTION_COLOR, TEMPLATE_COLORS[2])):
         window = rgb[y - 6:y + 7, x - 6:x + 7].reshape(-1, 3)
         lit = window[window.max(axis=1) >= 128]
         assert len(lit) > 10

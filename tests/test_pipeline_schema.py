@@ -17,7 +17,7 @@ from utmr.pipeline.schema import (
 )
 
 CHAIN_ORDER = ("slicing", "filter", "edges", "morphology", "mask", "second_pass", "templates", "blobs",
-               "dog", "grouping", "tracking", "wire", "walls", "tip", "risk")
+               "dog", "motion", "grouping", "tracking", "wire", "walls", "tip", "risk")
 
 
 def test_stages_in_chain_order_with_unique_parameter_names():

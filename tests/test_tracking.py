@@ -211,7 +211,7 @@ def test_chain_takes_the_previous_track_only_for_the_next_frame():
     again = chain.run(scan.display(1), spacing_mm=scan.pixel_spacing_mm, frame_index=1, previous=first.track)
     assert "tracking" in again.cached
     other = Track(0, first.track.markers.subset(np.arange(len(first.track.markers)) > 0), first.track.age[1:],
-                  first.track.coast[1:], first.track.still_xy)
+                  first.track.coast[1:], first.track.still_xy, first.track.recent, first.track.recent_ids)
     changed = chain.run(scan.display(1), spacing_mm=scan.pixel_spacing_mm, frame_index=1, previous=other)
     assert "tracking" not in changed.cached and "grouping" in changed.cached
 

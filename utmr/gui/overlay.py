@@ -44,7 +44,7 @@ IMAGE_STAGES = {
     "mask": ("mask",),
     "masked": ("mask",),
     "second_pass": ("second_pass",),
-    "candidates": ("templates", "blobs", "dog"),
+    "candidates": ("templates", "blobs", "dog", "motion"),
     "markers": ("grouping",),
     "overlay": ("wire", "walls", "tip", "risk"),
 }

@@ -40,7 +40,7 @@ import os
 import time
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -48,7 +48,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
-from utmr.pipeline import dog, grouping, markers, risk, subpixel, tip_angle, tracking, walls, wire
+from utmr.pipeline import dog, grouping, markers, motion, risk, subpixel, tip_angle, tracking, walls, wire
 from utmr.pipeline.edges import canny_edges
 from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
@@ -200,7 +200,10 @@ class Chain:
         dog_image = "input" if p["dog"]["image"] == "input" else "second_pass"
         step("dog", (dog_image, "mask"), None,
              lambda: self._dog(p, outs[dog_image].value, outs["mask"].value))
-        step("grouping", ("input", "mask", "templates", "blobs", "dog"), spacing, lambda: self._grouping(p, outs, spacing))
+        step("motion", ("input", "mask"), None if previous is None else previous.recent_ids,
+             lambda: self._motion(p, image, outs["mask"].value, previous))
+        step("grouping", ("input", "mask", "templates", "blobs", "dog", "motion"), spacing,
+             lambda: self._grouping(p, outs, spacing))
         step("tracking", ("input", "mask", "grouping"), None if previous is None else previous.key,
              lambda: self._tracking(p, outs, previous))
         step("wire", ("tracking", "mask"), spacing, lambda: self._wire(p, outs, spacing))
@@ -208,7 +211,7 @@ class Chain:
         step("tip", ("wire", "mask"), None, lambda: self._tip(p, outs))
         step("risk", ("walls",), None, lambda: self._risk(p, outs))
 
-        result = self._result(p, image, spacing, frame_index, outs, timings, cached)
+        result = self._result(p, image, spacing, frame_index, outs, timings, cached, previous, keys["input"])
         object.__setattr__(result, "total_ms", (clock() - t_start) * 1000.0)
         return result
 
@@ -399,8 +402,27 @@ class Chain:
         return _Out(found)
 
     @staticmethod
+    def _motion(p: Params, image: np.ndarray, m: _MaskOut, previous: tracking.Track | None) -> _Out:
+        not_searched = Chain._not_searched(p, "motion", m)
+        if not_searched is not None:
+            return not_searched
+        s = p["motion"]
+        recent = () if previous is None else previous.recent[-s["frames"]:]
+        if len(recent) < s["min_frames"]:
+            return _Out(markers.Candidates.empty(), f"{len(recent)} of {s['min_frames']} previous frames")
+        roi = None if m.mask is None else markers.mask_bbox(m.mask, s["search_margin_px"])
+        try:
+            found = motion.detect_motion(image, recent, threshold=s["threshold"], sigma_px=s["sigma_px"],
+                                         min_separation_px=s["min_separation_px"],
+                                         search_margin_px=s["search_margin_px"], roi=roi, mask=m.mask)
+        except ValueError as error:
+            return _Out(markers.Candidates.empty(), str(error))
+        return _Out(found)
+
+    @staticmethod
     def _grouping(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
-        cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value, outs["dog"].value)
+        cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value, outs["dog"].value,
+                                          outs["motion"].value)
         if not p.enabled("grouping"):
             return _Out(grouping.Markers(cands.xy, cands.score, np.ones(len(cands), int), cands.size_px), OFF)
         s = p["grouping"]
@@ -446,9 +468,14 @@ class Chain:
             return _Out(_WireOut(None, everything), OFF)
         s = p["wire"]
         selected = everything
-        if s["max_gap_mm"] > 0 and len(found.xy) > 1:
-            selected = main_chain(found.xy, found.score,
-                                  max_gap_px=grouping.distance_mm_to_px(s["max_gap_mm"], spacing))
+        if s["border_margin_px"] > 0:
+            rows, cols = outs["input"].value.shape
+            x, y, margin = found.xy[:, 0], found.xy[:, 1], s["border_margin_px"]
+            selected = everything[(x >= margin - 0.5) & (x <= cols - 0.5 - margin)
+                                  & (y >= margin - 0.5) & (y <= rows - 0.5 - margin)]
+        if s["max_gap_mm"] > 0 and len(selected) > 1:
+            selected = selected[main_chain(found.xy[selected], found.score[selected],
+                                           max_gap_px=grouping.distance_mm_to_px(s["max_gap_mm"], spacing))]
         size = None if found.size_px is None else found.size_px[selected]
         try:
             fitted = wire.fit_wire(found.xy[selected], mask=outs["mask"].value.lumen,
@@ -516,7 +543,8 @@ class Chain:
 
     @staticmethod
     def _result(p: Params, image: np.ndarray, spacing, frame_index, outs: dict[str, _Out],
-                timings: dict[str, float], cached: set[str]) -> FrameResult:
+                timings: dict[str, float], cached: set[str], previous: tracking.Track | None,
+                image_key) -> FrameResult:
         m: _MaskOut = outs["mask"].value
         filtered, response = outs["filter"].value
         fitted: wire.Wire | None = outs["wire"].value.fitted
@@ -526,9 +554,9 @@ class Chain:
         found = tracked.markers
         angle = outs["tip"].value
         colors = outs["risk"].value
-        # FrameResult keeps the DoG candidates with the blobs' (source tells them apart)
+        # FrameResult keeps the DoG and motion candidates with the blobs' (source tells them apart)
         template_c = outs["templates"].value
-        blob_c = markers.Candidates.concat(outs["blobs"].value, outs["dog"].value)
+        blob_c = markers.Candidates.concat(outs["blobs"].value, outs["dog"].value, outs["motion"].value)
 
         def overlay() -> np.ndarray:
             if fitted is None:
@@ -574,9 +602,23 @@ class Chain:
             min_index=None if wall_out is None else wall_out.min_index,
             tip_angle=angle, risk_rgb=colors, filter_response=response,
             timings_ms=timings, reasons=reasons, cached=frozenset(cached), recovered=tracked.coast > 0,
-            track=tracking.Track(frame_index, found.subset(on_wire), tracked.age[on_wire], tracked.coast[on_wire],
-                                 tracked.still_xy),
+            track=Chain._track(p, image, frame_index, found.subset(on_wire), tracked.age[on_wire],
+                               tracked.coast[on_wire], tracked.still_xy, previous, image_key),
         )
+
+    @staticmethod
+    def _track(p: Params, image: np.ndarray, frame_index, found: grouping.Markers, age: np.ndarray,
+               coast: np.ndarray, still_xy: np.ndarray, previous: tracking.Track | None,
+               image_key) -> tracking.Track:
+        """What the next frame takes as ``previous``; with the motion stage on, the latest
+        ``motion.frames`` input frames up to this one (``image_key``, the frame's checksum when
+        the chain caches, is its identity)."""
+        track = tracking.Track(frame_index, found, age, coast, still_xy)
+        if not p.enabled("motion"):
+            return track
+        if previous is not None:
+            track = replace(track, recent=previous.recent, recent_ids=previous.recent_ids)
+        return track.with_frame(image, p["motion"]["frames"], image_key)
 
 
 def main_chain(xy: np.ndarray, score: np.ndarray, *, max_gap_px: float) -> np.ndarray:

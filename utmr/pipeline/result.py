@@ -25,6 +25,7 @@ from utmr.pipeline.dog import DOG_SOURCE
 from utmr.pipeline.fft_filter import log_magnitude_spectrum
 from utmr.pipeline.grouping import Markers
 from utmr.pipeline.markers import BLOB_SOURCE, Candidates
+from utmr.pipeline.motion import MOTION_SOURCE
 from utmr.pipeline.params import Params
 from utmr.pipeline.slicing import log_histogram
 from utmr.pipeline.tip_angle import TipAngle
@@ -41,6 +42,7 @@ IMAGE_NAMES = (
 TEMPLATE_COLORS = ((0, 200, 255), (255, 170, 0), (220, 80, 255), (60, 255, 140))
 BLOB_COLOR = (255, 70, 70)
 DOG_COLOR = (255, 255, 60)
+MOTION_COLOR = (255, 255, 255)
 MARKER_COLOR = (255, 230, 0)
 RECOVERED_COLOR = (0, 255, 160)  # markers the tracking stage recovered from the previous frame
 TIP_COLOR = (255, 40, 40)
@@ -81,11 +83,11 @@ def _pt(xy) -> tuple[int, int]:
 
 def draw_candidates(image_u8: np.ndarray, candidates: Candidates) -> np.ndarray:
     """RGB picture of ``image_u8`` with one circle per candidate, coloured by its source
-    (template 0..3: :data:`TEMPLATE_COLORS`; blob: :data:`BLOB_COLOR`; DoG: :data:`DOG_COLOR`),
-    radius half its size."""
+    (template 0..3: :data:`TEMPLATE_COLORS`; blob: :data:`BLOB_COLOR`; DoG: :data:`DOG_COLOR`;
+    motion: :data:`MOTION_COLOR`), radius half its size."""
     rgb = cv2.cvtColor(image_u8, cv2.COLOR_GRAY2RGB)
     for xy, source, size in zip(candidates.xy, candidates.source, candidates.size_px):
-        color = {BLOB_SOURCE: BLOB_COLOR, DOG_SOURCE: DOG_COLOR}.get(
+        color = {BLOB_SOURCE: BLOB_COLOR, DOG_SOURCE: DOG_COLOR, MOTION_SOURCE: MOTION_COLOR}.get(
             int(source), TEMPLATE_COLORS[int(source) % len(TEMPLATE_COLORS)])
         radius = int(round(max(0.5 * float(size), 1.5) * _ONE))
         cv2.circle(rgb, _pt(xy), radius, color, 1, cv2.LINE_AA, _SHIFT)
@@ -144,8 +146,8 @@ class FrameResult:
     into the bright rim along the wall when ``mask.bright_grow_px`` says so) or ``None``;
     ``bbox`` the fill's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
     candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
-    ``template_candidates`` and ``blob_candidates`` are both kept; ``candidates`` is the two
-    together. ``markers`` are all grouped markers (after the tracking stage: with those recovered
+    ``template_candidates`` and ``blob_candidates`` (with the DoG and motion stages' candidates;
+    their ``source`` tells them apart) are both kept; ``candidates`` is the two together. ``markers`` are all grouped markers (after the tracking stage: with those recovered
     from the previous frame, flagged in ``recovered``, and without those on static voids);
     ``wire_markers`` the indices of those the
     wire stage kept (the main chain, see ``wire.max_gap_mm``): those on the fitted wire first,

@@ -504,6 +504,26 @@ SCHEMA: tuple[Stage, ...] = (
            ],
            default_enabled=False, required=False, ordered=(("sigma_small_px", "sigma_large_px"),),
            strict_order=True),
+    _stage("motion", "Moving voids",
+           "Dark spots the recent frames did not have (frames in order): this frame against the "
+           "brightest of the previous ones at each pixel, in noise units. The wire moves and the "
+           "scene stays put, so this finds voids on the wall and never fires on bubbles or clips.",
+           [
+               _p("frames", "int", 6, 1, 30, 1, unit="frames",
+                 help="Previous frames whose brightest value at each pixel is the background."),
+               _p("min_frames", "int", 3, 1, 30, 1, unit="frames",
+                 help="Fewer previous frames than this (the scan's start): no search."),
+               _p("threshold", "float", 8.0, 0.0, 100.0, 0.5, unit="noise sd",
+                 help="Least darkening against the background, in units of its spread inside "
+                      "the lumen."),
+               _p("sigma_px", "float", 1.0, 0.3, 5.0, 0.1, unit="px",
+                 help="Gaussian blur of frame and background before they are compared."),
+               _p("min_separation_px", "int", 2, 1, 20, 1, unit="px",
+                 help="A candidate is the largest darkening within this many px along x and y."),
+               _p("search_margin_px", "int", 2, 0, 20, 1, unit="px",
+                 help="Candidates may lie this far outside the mask (voids on the wall)."),
+           ],
+           default_enabled=False, required=False, ordered=(("min_frames", "frames"),)),
     _stage("grouping", "Grouping",
            "Candidates closer than a distance are one marker at their score-weighted centroid, optionally "
            "moved to its void's detrended dark centroid.",
@@ -577,6 +597,9 @@ SCHEMA: tuple[Stage, ...] = (
                _p("max_gap_mm", "float", 0.0, 0.0, 200.0, 1.0, unit="mm",
                  help="Markers are linked when closer than this; only the largest linked group "
                  "is the wire (drops isolated false markers); 0 = keep all."),
+               _p("border_margin_px", "float", 0.0, 0.0, 20.0, 0.5, unit="px", required=False,
+                 help="Markers centred closer than this to the frame's edge are left out: the edge "
+                 "cuts their void, so its centre is not known (0 = keep all)."),
                _p("off_path", "choice", "keep", choices=("keep", "drop"), required=False,
                  help="Markers of the group that are not on the wire's path (side branches of "
                  "the tree that orders them, or ahead of a large tip marker; usually false "

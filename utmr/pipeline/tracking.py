@@ -20,7 +20,8 @@ y = row, centre of the top-left pixel at (0, 0)).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from utmr.pipeline.grouping import Markers
 MIN_MOVING_PAIRS = 2  # markers that must be seen moving (and at least half of those paired) before
 # a mark staying put counts as static: a tip flexing while the shaft holds still is not the wire moving
 MAX_SIGHTINGS = 200  # the newest sightings of spots staying put that a track keeps
+_FRAME_NUMBERS = itertools.count()  # a number of its own for each frame a track keeps
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,21 +39,38 @@ class Track:
     """What a frame hands to the next: its ``frame_index``, its detections (``markers``, with
     their scores and sizes), for each in how many frames it has been detected (``age`` (m,)
     int, counting the frames it was followed through) and for how many in a row it has been
-    recovered rather than detected (``coast`` (m,) int, 0 for a detection), and the sightings
-    so far of spots that stayed put while the wire moved (``still_xy`` (s, 2) [x, y] px)."""
+    recovered rather than detected (``coast`` (m,) int, 0 for a detection), the sightings
+    so far of spots that stayed put while the wire moved (``still_xy`` (s, 2) [x, y] px), and
+    the latest input frames up to this one, oldest first, for the motion stage (``recent``,
+    read-only uint8 arrays, each with an identity in ``recent_ids``: equal identities, equal
+    frames)."""
 
     frame_index: int | None
     markers: Markers
     age: np.ndarray
     coast: np.ndarray
     still_xy: np.ndarray
+    recent: tuple[np.ndarray, ...] = field(default=(), repr=False)
+    recent_ids: tuple = ()
 
     @property
     def key(self) -> tuple:
-        """A value that changes whenever what the next frame reads from this track changes."""
+        """A value that changes whenever what the next frame's tracking stage reads from this
+        track changes."""
         size = b"" if self.markers.size_px is None else self.markers.size_px.tobytes()
         return (self.frame_index, self.markers.xy.tobytes(), self.markers.score.tobytes(), size,
                 self.age.tobytes(), self.coast.tobytes(), self.still_xy.tobytes())
+
+    def with_frame(self, image: np.ndarray, keep: int, frame_id=None) -> "Track":
+        """This track with ``image`` appended to its recent frames (a read-only copy), of which
+        the last ``keep`` (>= 0) stay. ``frame_id`` is a hashable value equal only for equal
+        frames (for instance a checksum); by default a number of its own."""
+        frame = np.array(image, np.uint8, copy=True)
+        frame.flags.writeable = False
+        start = max(len(self.recent) + 1 - keep, 0)
+        frame_id = ("frame", next(_FRAME_NUMBERS)) if frame_id is None else frame_id
+        return replace(self, recent=(self.recent + (frame,))[start:],
+                       recent_ids=(self.recent_ids + (frame_id,))[start:])
 
 
 @dataclass(frozen=True)

@@ -299,7 +299,8 @@ class _Runner:
             chains = self.chains[case_index]
             found = []
             previous = None  # the tracking prior: the last frame's track, frames in order
-            tracked = params.enabled("tracking")  # then unlabelled frames run too, for their track
+            # with a stage taking the previous frames, unlabelled frames run too, for their track
+            tracked = params.enabled("tracking") or params.enabled("motion")
             for i, (frame, truth_frame) in enumerate(zip(case.frames, case.truth.frames)):
                 if not truth_frame.labelled and not tracked:
                     found.append(np.zeros((0, 2)))

@@ -1,0 +1,127 @@
+"""Marker candidates from motion: this frame darker than the frames before it.
+
+The wire moves while the scene stays put, so a marker's void is dark now where the previous
+frames were bright. The background is the brightest of the recent frames at each pixel (a void
+that has moved on no longer darkens it); the difference ``blur(background) - blur(frame)``
+(Gaussian blurs of ``sigma_px``) is in units of its robust spread over the lumen (1.4826 x the
+median absolute deviation about its median, on the mask shrunk by 3 px). Its local maxima above
+a threshold are candidates. Unlike a test on the frame alone, this finds a void that touches the
+wall, where the frame is dark anyway, and it never fires on what stays put (air bubbles, clips,
+the wall itself). A marker that holds still for as many frames as the background spans fades
+from it; the other detectors and the tracking stage still see it.
+
+Conventions as in :mod:`.markers`: a point is ``[x, y]`` in px (x = column, y = row), the
+centre of the top-left pixel is ``(0.0, 0.0)``; ``roi`` is ``(x0, y0, x1, y1)``, end excluded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+from utmr.pipeline.dog import VOID_REACH_PX, _interior, _median, _noise
+from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets
+from utmr.pipeline.windows import square_offsets
+
+MOTION_SOURCE = -3
+"""``Candidates.source`` value of a candidate found by :func:`detect_motion`."""
+
+
+def background(frames: Sequence[np.ndarray]) -> np.ndarray:
+    """The brightest value of ``frames`` (equal-shaped 2-D arrays) at each pixel, a new array
+    of their type."""
+    if not len(frames):
+        raise ValueError("a background needs at least one frame")
+    out = np.array(frames[0], copy=True)
+    for frame in frames[1:]:
+        np.maximum(out, frame, out=out)
+    return out
+
+
+def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold: float, sigma_px: float = 1.0,
+                  min_separation_px: int = 2, search_margin_px: int = 2, roi=None,
+                  mask: np.ndarray | None = None) -> Candidates:
+    """Dark spots of ``image`` that the recent ``frames`` (each of ``image``'s shape, before it
+    in time) did not have: local maxima of ``blur(background(frames)) - blur(image)`` in noise
+    units (see the module docstring) of at least ``threshold``.
+
+    ``sigma_px`` is the blurs' standard deviation in px; ``min_separation_px`` (>= 1) the
+    half-side in px of the square in which a peak must be the largest; ``roi`` limits where
+    centres may lie; ``mask`` (rows, cols) bool, when given, is the lumen: candidates whose
+    pixel is more than ``search_margin_px`` px (int, >= 0) outside it are dropped, and the noise
+    is measured inside it (over the search area without one, or when its interior is too small).
+    Centres are refined by a parabola through each peak and its neighbours along x and y. The
+    score is the darkening relative to the background's blurred level, clipped to [0, 1]; the
+    size (px) the diameter of a disc as large as the pixels within 4 px whose difference is at
+    least half the peak's.
+    """
+    img = np.asarray(image)
+    if img.ndim != 2:
+        raise ValueError(f"image must be 2-D, got shape {img.shape}")
+    if not len(frames):
+        raise ValueError("motion needs at least one previous frame")
+    if any(np.shape(f) != img.shape for f in frames):
+        raise ValueError(f"previous frames must have the image's shape {img.shape}")
+    if not sigma_px > 0:
+        raise ValueError(f"sigma_px must be positive, got {sigma_px}")
+    if int(min_separation_px) < 1:
+        raise ValueError(f"min_separation_px must be at least 1, got {min_separation_px}")
+    if int(search_margin_px) < 0:
+        raise ValueError(f"search_margin_px must be at least 0, got {search_margin_px}")
+    m = None
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        if m.shape != img.shape:
+            raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+    x0, y0, x1, y1 = _clip_roi(roi, img.shape)
+    if x1 <= x0 or y1 <= y0:
+        return Candidates.empty()
+    pad = int(np.ceil(3.0 * sigma_px)) + 1
+    cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
+    cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
+    window = (slice(cy0, cy1), slice(cx0, cx1))
+    before = _blur(background([np.asarray(f)[window] for f in frames]).astype(np.float32), sigma_px)
+    difference = before - _blur(img[window].astype(np.float32), sigma_px)
+    lumen = None if m is None else np.ascontiguousarray(m[window])
+    interior = _interior(lumen)
+    sample = difference if interior is None else difference[interior]
+    centre = float(_median(sample.ravel()))
+    z = (difference - np.float32(centre)) / np.float32(_noise(difference, interior))
+    side = 2 * int(min_separation_px) + 1
+    peaks = (z >= cv2.dilate(z, np.ones((side, side), np.uint8))) & (z >= threshold)
+    inner = np.zeros_like(peaks)
+    inner[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0] = True
+    peaks &= inner
+    if lumen is not None:
+        reach = 2 * int(search_margin_px) + 1
+        peaks &= cv2.dilate(lumen.view(np.uint8), np.ones((reach, reach), np.uint8)).view(bool)
+    flat = np.flatnonzero(peaks)
+    if flat.size == 0:
+        return Candidates.empty()
+    _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
+    flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]  # one per plateau
+    ys, xs = np.divmod(flat, z.shape[1])
+    dx, dy = _parabolic_offsets(z, ys, xs)
+    xy = np.column_stack([xs + dx + cx0, ys + dy + cy0]).astype(np.float64)
+    score = np.clip(difference[ys, xs] / np.maximum(before[ys, xs], 1.0), 0.0, 1.0).astype(np.float64)
+    return Candidates(xy=xy, score=score, source=np.full(len(xy), MOTION_SOURCE, int),
+                      size_px=_spot_diameter(z, ys, xs))
+
+
+def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    return cv2.GaussianBlur(image, (0, 0), float(sigma_px), borderType=cv2.BORDER_REPLICATE)
+
+
+def _spot_diameter(z: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """Per peak (ys, xs) of ``z``: the diameter in px of the disc with the area of the pixels
+    within :data:`VOID_REACH_PX` px whose value is at least half the peak's."""
+    half = VOID_REACH_PX
+    dx, dy = square_offsets(half)[:2]
+    near = dx * dx + dy * dy <= half * half
+    dx, dy = dx[near], dy[near]
+    rows = np.clip(ys[:, None] + dy[None, :], 0, z.shape[0] - 1)
+    cols = np.clip(xs[:, None] + dx[None, :], 0, z.shape[1] - 1)
+    area = (z[rows, cols] >= 0.5 * z[ys, xs][:, None]).sum(axis=1)
+    return 2.0 * np.sqrt(area / np.pi)
