@@ -147,3 +147,15 @@ def test_motion_stage_finds_more_markers_on_the_phantom():
     off = score_run(truth, detect_scan(scan, apply_overrides(preset, ["motion.enabled=false"])), cutoff_mm=5.0).totals
     assert on.recall >= off.recall + 0.025  # measured: 0.920 -> 0.954, mostly voids on the wall
     assert on.precision >= off.precision - 0.01  # measured: 0.944 -> 0.941
+
+
+def test_the_background_level_at_the_peaks_is_the_blurred_background():
+    import cv2
+
+    from utmr.pipeline.motion import _blurred_at
+
+    image = (np.random.default_rng(1).random((50, 40)) * 255).astype(np.uint8)
+    ys, xs = np.array([0, 3, 25, 49]), np.array([0, 39, 20, 5])  # corners and edges: the border replicated
+    for sigma in (0.5, 1.0, 1.7):
+        full = cv2.GaussianBlur(image.astype(np.float32), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        assert _blurred_at(image, ys, xs, sigma) == pytest.approx(full[ys, xs], abs=1e-3)

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from utmr.pipeline.dog import VOID_REACH_PX, _interior, _median, _noise
+from utmr.pipeline.dog import NOISE_SAMPLES, VOID_REACH_PX, _interior, _median
 from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets
 from utmr.pipeline.windows import square_offsets
 
@@ -82,15 +82,14 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
     window = (slice(cy0, cy1), slice(cx0, cx1))
-    before = _blur(background([np.asarray(f)[window] for f in frames]).astype(np.float32), sigma_px)
-    difference = before - _blur(img[window].astype(np.float32), sigma_px)
+    bright = background([np.asarray(f)[window] for f in frames])
+    # blur(background) - blur(frame), as one blur of the difference
+    difference = _blur(np.subtract(bright, img[window], dtype=np.float32), sigma_px)
     lumen = None if m is None else np.ascontiguousarray(m[window])
-    interior = _interior(lumen)
-    sample = difference if interior is None else difference[interior]
-    centre = float(_median(sample.ravel()))
-    z = (difference - np.float32(centre)) / np.float32(_noise(difference, interior))
+    centre, spread = _centre_and_spread(difference, _interior(lumen))
+    difference -= np.float32(centre)  # 0 where nothing changed; peaks are compared in spread units
     side = 2 * int(min_separation_px) + 1
-    peaks = (z >= cv2.dilate(z, np.ones((side, side), np.uint8))) & (z >= threshold)
+    peaks = (difference >= cv2.dilate(difference, np.ones((side, side), np.uint8))) & (difference >= threshold * spread)
     inner = np.zeros_like(peaks)
     inner[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0] = True
     peaks &= inner
@@ -102,21 +101,51 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
         return Candidates.empty()
     _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
     flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]  # one per plateau
-    ys, xs = np.divmod(flat, z.shape[1])
-    dx, dy = _parabolic_offsets(z, ys, xs)
+    ys, xs = np.divmod(flat, difference.shape[1])
+    dx, dy = _parabolic_offsets(difference, ys, xs)
     xy = np.column_stack([xs + dx + cx0, ys + dy + cy0]).astype(np.float64)
-    score = np.clip(difference[ys, xs] / np.maximum(before[ys, xs], 1.0), 0.0, 1.0).astype(np.float64)
+    darkening = difference[ys, xs].astype(np.float64) + centre
+    score = np.clip(darkening / np.maximum(_blurred_at(bright, ys, xs, sigma_px), 1.0), 0.0, 1.0)
     return Candidates(xy=xy, score=score, source=np.full(len(xy), MOTION_SOURCE, int),
-                      size_px=_spot_diameter(z, ys, xs))
+                      size_px=_spot_diameter(difference, ys, xs))
 
 
 def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
     return cv2.GaussianBlur(image, (0, 0), float(sigma_px), borderType=cv2.BORDER_REPLICATE)
 
 
+def _blurred_at(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, sigma_px: float) -> np.ndarray:
+    """``_blur(image, sigma_px)`` (float64) at the pixels (ys, xs) only: the same separable
+    kernel, the border replicated."""
+    kernel = cv2.getGaussianKernel(_kernel_size(sigma_px), float(sigma_px), cv2.CV_64F).ravel()
+    half = len(kernel) // 2
+    d = np.arange(-half, half + 1)
+    rows = np.clip(ys[:, None] + d[None, :], 0, image.shape[0] - 1)
+    cols = np.clip(xs[:, None] + d[None, :], 0, image.shape[1] - 1)
+    patches = image[rows[:, :, None], cols[:, None, :]].astype(np.float64)  # (n, rows, cols)
+    return np.einsum("i,nij,j->n", kernel, patches, kernel)
+
+
+def _kernel_size(sigma_px: float) -> int:
+    """The kernel side ``cv2.GaussianBlur`` picks for a float image and ``sigma_px``."""
+    return int(round(float(sigma_px) * 4 * 2 + 1)) | 1
+
+
+def _centre_and_spread(values: np.ndarray, where: np.ndarray | None) -> tuple[float, float]:
+    """The median of ``values`` at ``where`` (everywhere if None) and 1.4826 x the median
+    absolute deviation about it (at least 1e-6), from every k-th pixel (about
+    :data:`~utmr.pipeline.dog.NOISE_SAMPLES` of them)."""
+    n = values.size if where is None else int(np.count_nonzero(where))
+    stride = max(1, n // NOISE_SAMPLES)
+    v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
+    centre = float(_median(v))
+    return centre, max(1.4826 * float(_median(np.abs(v - np.float32(centre)))), 1e-6)
+
+
 def _spot_diameter(z: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
-    """Per peak (ys, xs) of ``z``: the diameter in px of the disc with the area of the pixels
-    within :data:`VOID_REACH_PX` px whose value is at least half the peak's."""
+    """Per peak (ys, xs) of ``z`` (0 where nothing changed): the diameter in px of the disc
+    with the area of the pixels within :data:`VOID_REACH_PX` px whose value is at least half
+    the peak's."""
     half = VOID_REACH_PX
     dx, dy = square_offsets(half)[:2]
     near = dx * dx + dy * dy <= half * half
