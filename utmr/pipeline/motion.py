@@ -16,6 +16,7 @@ centre of the top-left pixel is ``(0.0, 0.0)``; ``roi`` is ``(x0, y0, x1, y1)``,
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import cv2
@@ -117,18 +118,20 @@ def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
 def _blurred_at(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, sigma_px: float) -> np.ndarray:
     """``_blur(image, sigma_px)`` (float64) at the pixels (ys, xs) only: the same separable
     kernel, the border replicated."""
-    kernel = cv2.getGaussianKernel(_kernel_size(sigma_px), float(sigma_px), cv2.CV_64F).ravel()
+    kernel, d = _kernel(float(sigma_px))
+    rows = np.clip(ys[:, None] + d, 0, image.shape[0] - 1)
+    cols = np.clip(xs[:, None] + d, 0, image.shape[1] - 1)
+    patches = image[rows[:, :, None], cols[:, None, :]]  # (n, rows, cols)
+    return (patches @ kernel) @ kernel
+
+
+@functools.lru_cache(maxsize=8)
+def _kernel(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 1-D kernel ``cv2.GaussianBlur`` uses for a float image and ``sigma_px`` (float64,
+    its side ``round(8 sigma + 1)``, made odd) and its offsets from the centre."""
+    kernel = cv2.getGaussianKernel(int(round(sigma_px * 4 * 2 + 1)) | 1, sigma_px, cv2.CV_64F).ravel()
     half = len(kernel) // 2
-    d = np.arange(-half, half + 1)
-    rows = np.clip(ys[:, None] + d[None, :], 0, image.shape[0] - 1)
-    cols = np.clip(xs[:, None] + d[None, :], 0, image.shape[1] - 1)
-    patches = image[rows[:, :, None], cols[:, None, :]].astype(np.float64)  # (n, rows, cols)
-    return np.einsum("i,nij,j->n", kernel, patches, kernel)
-
-
-def _kernel_size(sigma_px: float) -> int:
-    """The kernel side ``cv2.GaussianBlur`` picks for a float image and ``sigma_px``."""
-    return int(round(float(sigma_px) * 4 * 2 + 1)) | 1
+    return kernel, np.arange(-half, half + 1)
 
 
 def _centre_and_spread(values: np.ndarray, where: np.ndarray | None) -> tuple[float, float]:
