@@ -6,7 +6,8 @@ import pytest
 from utmr.compare.scoring import score_run
 from utmr.phantom import generate_phantom
 from utmr.pipeline import Chain, apply_overrides, detect_scan, load_preset
-from utmr.pipeline.motion import MOTION_SOURCE, background, detect_motion
+from utmr.pipeline.markers import Candidates
+from utmr.pipeline.motion import MOTION_SOURCE, Motion, background, detect_motion, static_markers
 from utmr.pipeline.params import Params
 from utmr.resources import preset_path
 
@@ -50,22 +51,22 @@ def test_background_is_the_brightest_value_at_each_pixel():
 
 def test_a_moving_void_is_found_and_a_still_one_is_not():
     frames, xy = _moving(6)
-    found = detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen())
+    found = detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen()).candidates
     assert len(found) == 1 and found.source[0] == MOTION_SOURCE
     assert np.hypot(*(found.xy[0] - xy[-1])) < 0.3  # the bubble, in every frame, gives nothing
     assert found.score[0] == pytest.approx(60.0 / 200.0, abs=0.02)  # the blur halves the 120 deep void
     assert 2.0 < found.size_px[0] < 5.0
-    assert len(detect_motion(frames[-1], [frames[-1]], threshold=8.0, mask=_lumen())) == 0  # nothing moved
+    assert len(detect_motion(frames[-1], [frames[-1]], threshold=8.0, mask=_lumen()).candidates) == 0  # nothing moved
 
 
 def test_a_void_on_the_wall_is_found_within_the_search_margin():
     wall_xy = np.array([[20.0, 20.0 + 5 * i] for i in range(5)])  # centred on the lumen's first column
     frames = [_frame([p], seed=i) for i, p in enumerate(wall_xy)]
-    found = detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen(), search_margin_px=2)
+    found = detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen(), search_margin_px=2).candidates
     assert len(found) == 1 and np.hypot(*(found.xy[0] - wall_xy[-1])) < 0.7
     outside = np.array([[17.0, 20.0 + 5 * i] for i in range(5)])  # 3 px into the wall
     frames = [_frame([p], seed=i) for i, p in enumerate(outside)]
-    assert len(detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen(), search_margin_px=2)) == 0
+    assert len(detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen(), search_margin_px=2).candidates) == 0
 
 
 def test_the_threshold_is_in_noise_units():
@@ -73,7 +74,7 @@ def test_the_threshold_is_in_noise_units():
 
     def found(noise, threshold):
         frames = [_frame([p], seed=i, depth=30.0, noise=noise) for i, p in enumerate(path)]
-        return len(detect_motion(frames[-1], frames[:-1], threshold=threshold, mask=_lumen()))
+        return len(detect_motion(frames[-1], frames[:-1], threshold=threshold, mask=_lumen()).candidates)
 
     # 30 deep, 15 after the blur: about 14 sd of the difference with a noise of 3, half that with 6
     assert found(3.0, 10.0) == 1 and found(3.0, 20.0) == 0
@@ -91,7 +92,7 @@ def test_refuses_what_it_cannot_compare():
 
 
 def _motion_params(**stage) -> Params:
-    changes = {"motion.enabled": True, "motion.frames": 4, "motion.min_frames": 2, "mask.seed": (40.0, 30.0)}
+    changes = {"motion.enabled": True, "motion.frames": 4, "motion.min_frames": 2, "mask.seed": (55.0, 50.0)}
     changes.update({f"motion.{k}": v for k, v in stage.items()})
     return Params.defaults().replace(changes)
 
@@ -133,7 +134,7 @@ def test_chain_reuses_motion_for_the_same_previous_frames_only():
 
 def test_motion_switched_off_keeps_no_frames():
     frames, _ = _moving(2)
-    chain = Chain(Params.defaults().replace({"mask.seed": (40.0, 30.0)}))
+    chain = Chain(Params.defaults().replace({"mask.seed": (55.0, 50.0)}))
     first = chain.run(frames[0], frame_index=0)
     second = chain.run(frames[1], frame_index=1, previous=first.track)
     assert second.reasons["motion"] == "switched off" and second.track.recent == ()
@@ -145,8 +146,8 @@ def test_motion_stage_finds_more_markers_on_the_phantom():
     preset = load_preset(preset_path("phantom"))
     on = score_run(truth, detect_scan(scan, preset), cutoff_mm=5.0).totals
     off = score_run(truth, detect_scan(scan, apply_overrides(preset, ["motion.enabled=false"])), cutoff_mm=5.0).totals
-    assert on.recall >= off.recall + 0.025  # measured: 0.920 -> 0.954, mostly voids on the wall
-    assert on.precision >= off.precision - 0.01  # measured: 0.944 -> 0.941
+    assert on.recall >= off.recall + 0.01  # measured: 0.934 -> 0.951, voids on the wall
+    assert on.precision >= off.precision + 0.01  # measured: 0.934 -> 0.957, spots staying put dropped
 
 
 def test_the_background_level_at_the_peaks_is_the_blurred_background():
@@ -159,3 +160,37 @@ def test_the_background_level_at_the_peaks_is_the_blurred_background():
     for sigma in (0.5, 1.0, 1.7):
         full = cv2.GaussianBlur(image.astype(np.float32), (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
         assert _blurred_at(image, ys, xs, sigma) == pytest.approx(full[ys, xs], abs=1e-3)
+
+
+def test_static_markers_only_while_most_markers_moved():
+    assert list(static_markers(np.array([12.0, 15.0, 1.0]), below=3.0, moved=10.0)) == [False, False, True]
+    assert not static_markers(np.array([12.0, 1.0, 1.0]), below=3.0, moved=10.0).any()  # one moved: no proof
+    assert not static_markers(np.array([12.0, 15.0, 1.0, 2.0, 0.5]), below=3.0, moved=10.0).any()  # most still
+    assert list(static_markers(np.array([12.0, 15.0, np.nan, 1.0]), below=3.0, moved=10.0)) == [False, False,
+                                                                                                 False, True]
+    assert static_markers(np.zeros(0), below=3.0, moved=10.0).shape == (0,)
+
+
+def test_motion_map_is_read_at_points_within_a_pixel():
+    darkening = np.zeros((5, 6), np.float32)
+    darkening[2, 3] = 7.0
+    found = Motion(Candidates.empty(), darkening, (10, 20))  # the map starts at x 10, y 20
+    values = found.at(np.array([[13.0, 22.0], [14.4, 23.4], [11.0, 20.0], [30.0, 30.0]]))
+    assert values[:3] == pytest.approx([7.0, 7.0, 0.0]) and np.isnan(values[3])
+    assert np.isnan(Motion(found.candidates).at(np.array([[13.0, 22.0]]))[0])  # no map
+
+
+def test_chain_drops_a_spot_staying_put_while_the_wire_moves():
+    path = np.array([[40.0, 8.0], [48.0, 14.0]]) + np.arange(6)[:, None, None] * np.array([0.0, 4.0])
+    frames = [_frame(p, seed=i) for i, p in enumerate(path)]  # two voids moving down, the bubble still
+    runs = {}
+    for below in (0.0, 3.0):
+        chain, result = Chain(_motion_params(static_below=below)), None
+        for index, frame in enumerate(frames):
+            result = chain.run(frame, frame_index=index, previous=None if result is None else result.track)
+        runs[below] = result.markers.xy
+    bubble = np.array(BUBBLE)
+    assert np.hypot(*(runs[0.0] - bubble).T).min() < 1.0  # the bubble passes the detectors
+    assert np.hypot(*(runs[3.0] - bubble).T).min() > 5.0  # and is dropped as staying put
+    for moving in path[-1]:
+        assert np.hypot(*(runs[3.0] - moving).T).min() < 1.0

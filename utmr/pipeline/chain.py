@@ -405,24 +405,26 @@ class Chain:
     def _motion(p: Params, image: np.ndarray, m: _MaskOut, previous: tracking.Track | None) -> _Out:
         not_searched = Chain._not_searched(p, "motion", m)
         if not_searched is not None:
-            return not_searched
+            return _Out(motion.Motion(not_searched.value), not_searched.reason)
         s = p["motion"]
         recent = () if previous is None else previous.recent[-s["frames"]:]
         if len(recent) < s["min_frames"]:
-            return _Out(markers.Candidates.empty(), f"{len(recent)} of {s['min_frames']} previous frames")
+            return _Out(motion.Motion(markers.Candidates.empty()),
+                        f"{len(recent)} of {s['min_frames']} previous frames")
         roi = None if m.mask is None else markers.mask_bbox(m.mask, s["search_margin_px"])
         try:
             found = motion.detect_motion(image, recent, threshold=s["threshold"], sigma_px=s["sigma_px"],
                                          min_separation_px=s["min_separation_px"],
                                          search_margin_px=s["search_margin_px"], roi=roi, mask=m.mask)
         except ValueError as error:
-            return _Out(markers.Candidates.empty(), str(error))
+            return _Out(motion.Motion(markers.Candidates.empty()), str(error))
         return _Out(found)
 
     @staticmethod
     def _grouping(p: Params, outs: dict[str, _Out], spacing: tuple[float, float]) -> _Out:
+        moved: motion.Motion = outs["motion"].value
         cands = markers.Candidates.concat(outs["templates"].value, outs["blobs"].value, outs["dog"].value,
-                                          outs["motion"].value)
+                                          moved.candidates)
         if not p.enabled("grouping"):
             return _Out(grouping.Markers(cands.xy, cands.score, np.ones(len(cands), int), cands.size_px), OFF)
         s = p["grouping"]
@@ -437,6 +439,12 @@ class Chain:
             found = grouping.merge_close(found.subset(keep).moved_to(placed.xy[keep]), distance_px=distance_px)
             if not len(found.xy):
                 return _Out(found, "no marker passed the round-void test")
+        below = p["motion"]["static_below"]
+        if below > 0 and moved.darkening is not None and len(found.xy):
+            still = motion.static_markers(moved.at(found.xy), below=below, moved=p["motion"]["threshold"])
+            found = found.subset(~still)
+            if still.any() and not len(found.xy):
+                return _Out(found, "every marker stayed put while the wire moved")
         return _Out(found, None if len(found.xy) else "no marker candidates")
 
     @staticmethod
@@ -556,7 +564,7 @@ class Chain:
         colors = outs["risk"].value
         # FrameResult keeps the DoG and motion candidates with the blobs' (source tells them apart)
         template_c = outs["templates"].value
-        blob_c = markers.Candidates.concat(outs["blobs"].value, outs["dog"].value, outs["motion"].value)
+        blob_c = markers.Candidates.concat(outs["blobs"].value, outs["dog"].value, outs["motion"].value.candidates)
 
         def overlay() -> np.ndarray:
             if fitted is None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -41,9 +42,47 @@ def background(frames: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class Motion:
+    """What :func:`detect_motion` found: the ``candidates``, and the darkening map it searched
+    (``darkening``, float32, in noise units, 0 where nothing changed; ``None`` when the search
+    area was empty) whose top-left pixel is ``origin`` ``(x, y)`` in the frame."""
+
+    candidates: Candidates
+    darkening: np.ndarray | None = None
+    origin: tuple[int, int] = (0, 0)
+
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        """The largest darkening (noise units) within one pixel (3 x 3) of each point ``xy``
+        ((m, 2) [x, y] px); NaN outside the map."""
+        xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        out = np.full(len(xy), np.nan)
+        if self.darkening is None or not len(xy):
+            return out
+        near = cv2.dilate(self.darkening, np.ones((3, 3), np.uint8))
+        col = np.floor(xy[:, 0] + 0.5).astype(np.intp) - self.origin[0]
+        row = np.floor(xy[:, 1] + 0.5).astype(np.intp) - self.origin[1]
+        inside = (col >= 0) & (col < near.shape[1]) & (row >= 0) & (row < near.shape[0])
+        out[inside] = near[row[inside], col[inside]]
+        return out
+
+
+def static_markers(darkening: np.ndarray, *, below: float, moved: float) -> np.ndarray:
+    """Which markers stayed put while the wire moved, from each one's ``darkening`` ((m,),
+    noise units, :meth:`Motion.at`; NaN: not known): those darkened less than ``below`` when at
+    least two markers, and at least half of those known, darkened by ``moved`` or more (so a
+    wire holding still drops nothing). (m,) bool."""
+    d = np.asarray(darkening, np.float64)
+    known = np.isfinite(d)
+    moving = int(np.count_nonzero(d[known] >= moved))
+    if moving < 2 or 2 * moving < int(np.count_nonzero(known)):
+        return np.zeros(len(d), bool)
+    return known & (d < below)
+
+
 def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold: float, sigma_px: float = 1.0,
                   min_separation_px: int = 2, search_margin_px: int = 2, roi=None,
-                  mask: np.ndarray | None = None) -> Candidates:
+                  mask: np.ndarray | None = None) -> Motion:
     """Dark spots of ``image`` that the recent ``frames`` (each of ``image``'s shape, before it
     in time) did not have: local maxima of ``blur(background(frames)) - blur(image)`` in noise
     units (see the module docstring) of at least ``threshold``.
@@ -56,7 +95,7 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     Centres are refined by a parabola through each peak and its neighbours along x and y. The
     score is the darkening relative to the background's blurred level, clipped to [0, 1]; the
     size (px) the diameter of a disc as large as the pixels within 4 px whose difference is at
-    least half the peak's.
+    least half the peak's. Returns them with the darkening map (:class:`Motion`).
     """
     img = np.asarray(image)
     if img.ndim != 2:
@@ -78,7 +117,7 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
             raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
-        return Candidates.empty()
+        return Motion(Candidates.empty())
     pad = int(np.ceil(3.0 * sigma_px)) + 1
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
@@ -88,9 +127,10 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     difference = _blur(np.subtract(bright, img[window], dtype=np.float32), sigma_px)
     lumen = None if m is None else np.ascontiguousarray(m[window])
     centre, spread = _centre_and_spread(difference, _interior(lumen))
-    difference -= np.float32(centre)  # 0 where nothing changed; peaks are compared in spread units
+    difference -= np.float32(centre)
+    difference /= np.float32(spread)  # noise units, 0 where nothing changed
     side = 2 * int(min_separation_px) + 1
-    peaks = (difference >= cv2.dilate(difference, np.ones((side, side), np.uint8))) & (difference >= threshold * spread)
+    peaks = (difference >= cv2.dilate(difference, np.ones((side, side), np.uint8))) & (difference >= threshold)
     inner = np.zeros_like(peaks)
     inner[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0] = True
     peaks &= inner
@@ -99,16 +139,17 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
         peaks &= cv2.dilate(lumen.view(np.uint8), np.ones((reach, reach), np.uint8)).view(bool)
     flat = np.flatnonzero(peaks)
     if flat.size == 0:
-        return Candidates.empty()
+        return Motion(Candidates.empty(), difference, (cx0, cy0))
     _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
     flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]  # one per plateau
     ys, xs = np.divmod(flat, difference.shape[1])
     dx, dy = _parabolic_offsets(difference, ys, xs)
     xy = np.column_stack([xs + dx + cx0, ys + dy + cy0]).astype(np.float64)
-    darkening = difference[ys, xs].astype(np.float64) + centre
+    darkening = difference[ys, xs].astype(np.float64) * spread + centre
     score = np.clip(darkening / np.maximum(_blurred_at(bright, ys, xs, sigma_px), 1.0), 0.0, 1.0)
-    return Candidates(xy=xy, score=score, source=np.full(len(xy), MOTION_SOURCE, int),
-                      size_px=_spot_diameter(difference, ys, xs))
+    found = Candidates(xy=xy, score=score, source=np.full(len(xy), MOTION_SOURCE, int),
+                       size_px=_spot_diameter(difference, ys, xs))
+    return Motion(found, difference, (cx0, cy0))
 
 
 def _blur(image: np.ndarray, sigma_px: float) -> np.ndarray:

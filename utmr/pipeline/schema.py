@@ -522,6 +522,10 @@ SCHEMA: tuple[Stage, ...] = (
                  help="A candidate is the largest darkening within this many px along x and y."),
                _p("search_margin_px", "int", 2, 0, 20, 1, unit="px",
                  help="Candidates may lie this far outside the mask (voids on the wall)."),
+               _p("static_below", "float", 0.0, 0.0, 100.0, 0.5, unit="noise sd", required=False,
+                 help="Grouped markers darkened less than this against the background are dropped "
+                      "as spots staying put (bubbles, clips), when most markers darkened by the "
+                      "threshold (the wire moved); 0 drops none."),
            ],
            default_enabled=False, required=False, ordered=(("min_frames", "frames"),)),
     _stage("grouping", "Grouping",
