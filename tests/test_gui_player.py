@@ -456,3 +456,20 @@ def test_chain_runner_keeps_the_tracking_prior_unless_detection_parameters_chang
     detection = run(2, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"]))
     assert detection.reasons["tracking"] == "no previous frame"  # tracked afresh from here
     assert "tracking" not in run(3, apply_overrides(params, ["risk.safe_mm=6", "tracking.min_peak=1.5"])).reasons
+
+
+def test_chain_runner_keeps_a_bounded_number_of_tracks(monkeypatch):
+    from utmr.gui import player_page
+    from utmr.gui.latest import ChainRequest
+    from utmr.pipeline import apply_overrides, load_preset
+
+    monkeypatch.setattr(player_page, "MAX_TRACKS", 3)
+    scan = generate_phantom("low_contrast", seed=1, n_frames=6).to_scan()
+    params = load_preset(preset_path("phantom"))
+    runner = player_page.ChainRunner()
+    for frame in (0, 1, 2, 3, 4, 1):  # a jump back to frame 1 at the end: its track is the newest
+        runner(ChainRequest(0, 1, frame, scan.display(frame), scan.pixel_spacing_mm, params))
+    assert list(runner.tracks) == [3, 4, 1]
+    moved = runner(ChainRequest(0, 1, 2, scan.display(2), scan.pixel_spacing_mm,
+                                apply_overrides(params, ["wire.border_margin_px=3"])))
+    assert moved.reasons["tracking"] == "no previous frame"  # the wire stage picks what a track keeps

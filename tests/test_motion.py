@@ -8,7 +8,7 @@ from utmr.phantom import generate_phantom
 from utmr.pipeline import Chain, apply_overrides, detect_scan, load_preset
 from utmr.pipeline.markers import Candidates
 from utmr.pipeline.motion import MOTION_SOURCE, Motion, background, detect_motion, static_markers
-from utmr.pipeline.params import Params
+from utmr.pipeline.params import Params, PresetError
 from utmr.resources import preset_path
 
 SHAPE = (60, 80)
@@ -194,3 +194,27 @@ def test_chain_drops_a_spot_staying_put_while_the_wire_moves():
     assert np.hypot(*(runs[3.0] - bubble).T).min() > 5.0  # and is dropped as staying put
     for moving in path[-1]:
         assert np.hypot(*(runs[3.0] - moving).T).min() < 1.0
+
+
+def test_tracking_does_not_put_back_a_spot_the_motion_stage_sees_staying_put():
+    path = np.array([[40.0, 8.0], [48.0, 14.0]]) + np.arange(6)[:, None, None] * np.array([0.0, 4.0])
+    frames = [_frame(p, seed=i) for i, p in enumerate(path)]
+    params = _motion_params(static_below=3.0).replace({"tracking.enabled": True, "tracking.min_age": 1,
+                                                        "tracking.min_peak": 0.0, "tracking.min_mean": 0.0})
+    chain, result = Chain(params), None
+    for index, frame in enumerate(frames):
+        result = chain.run(frame, frame_index=index, previous=None if result is None else result.track)
+        if index >= 2:  # the motion stage runs from here; the bubble was a marker before
+            assert np.hypot(*(result.markers.xy - np.array(BUBBLE)).T).min() > 5.0, index
+
+
+def test_nearly_noise_free_frames_do_not_turn_small_changes_into_peaks():
+    path = np.array([[45.3, 8.6 + 4 * i] for i in range(6)])
+    frames = [_frame([p], seed=i, noise=0.2) for i, p in enumerate(path)]
+    found = detect_motion(frames[-1], frames[:-1], threshold=8.0, mask=_lumen()).candidates
+    assert len(found) == 1 and np.hypot(*(found.xy[0] - path[-1])) < 0.3
+
+
+def test_static_below_may_not_exceed_the_threshold():
+    with pytest.raises(PresetError, match="static_below 9 must not exceed threshold 8"):
+        Params.defaults().replace({"motion.threshold": 8.0, "motion.static_below": 9.0})

@@ -172,11 +172,11 @@ def test_placement_contrast_in_noise_units():
 def test_placement_depth_is_a_fraction_of_the_lumens_level():
     image, lumen = _frame([], [], noise=0.0)
     yy, xx = np.mgrid[: SHAPE[0], : SHAPE[1]]
-    image += 0.5 * (xx - 50.0)  # a sloping lumen: the plane's level at the void is still LEVEL
-    image[40, 50] -= 60.0
-    placed = detrended_centroid(image, [[50.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
-    assert placed.peak_depth[0] == pytest.approx(60.0 / LEVEL)
-    dark = detrended_centroid(image - LEVEL - 100.0, [[50.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
+    image += 0.5 * (xx - 50.0) + 0.25 * (yy - 30.0)  # a sloping lumen: at the void LEVEL + 5 + 2.5
+    image[40, 60] -= 60.0
+    placed = detrended_centroid(image, [[60.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
+    assert placed.peak_depth[0] == pytest.approx(60.0 / (LEVEL + 7.5))
+    dark = detrended_centroid(image - LEVEL - 100.0, [[60.0, 40.0]], lumen=lumen, radius_px=1.5, contrast=True)
     assert np.isnan(dark.peak_depth[0])  # the plane lies below zero there: no level to divide by
 
 

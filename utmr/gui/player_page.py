@@ -65,8 +65,12 @@ MAX_TICK_MS = 20
 FPS_REFRESH_S = 0.25
 SEED_RGB = (255, 0, 255)
 DEFAULT_STAGE = "overlay"
-TRACKED_STAGES = STAGE_NAMES[: STAGE_NAMES.index("tracking") + 1]
-"""The stages whose parameters a frame's tracking prior depends on."""
+TRACKED_STAGES = STAGE_NAMES[: STAGE_NAMES.index("wire") + 1]
+"""The stages whose parameters a frame's tracking prior depends on (the wire stage picks the
+markers a track keeps)."""
+MAX_TRACKS = 64
+"""The player keeps the tracks of at most this many frames (the latest run), each holding up to
+``motion.frames`` frames."""
 
 
 def _param_of_kind(kind: str):
@@ -79,7 +83,7 @@ class ChainRunner:
     """Runs requests on one :class:`Chain` (in the worker thread only; it keeps the cache).
 
     Each frame's tracking prior is the track of the last run of the frame before it on the same
-    scan with the same detection parameters (the stages up to the tracking stage): frames
+    scan with the same detection parameters (the stages up to the wire stage): frames
     played in order, none skipped, each have their prior; after a change to those parameters,
     or a jump, the frames are tracked afresh from the frame shown."""
 
@@ -95,7 +99,10 @@ class ChainRunner:
             self._tracks_for = detection
         result = self.chain.run(request.image, spacing_mm=request.spacing_mm, frame_index=request.frame,
                                 params=request.params, previous=self.tracks.get(request.frame - 1))
-        self.tracks[request.frame] = result.track
+        self.tracks.pop(request.frame, None)
+        self.tracks[request.frame] = result.track  # the latest last
+        while len(self.tracks) > MAX_TRACKS:
+            del self.tracks[next(iter(self.tracks))]
         for name in request.prepare:
             result.images[name]
         return result

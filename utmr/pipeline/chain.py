@@ -13,7 +13,10 @@ Data flow::
     second_pass -> templates (in the mask's bounding box, kept inside the vessel), blobs (in
         the fill), dog (the difference-of-Gaussians voids, on the second pass or the input
         frame, in the fill grown by the stage's own rim growth and margin; off by default)
-    -> grouping -> tracking (the previous frame's Track as a prior; off by default)
+    input + the previous frames (carried by the previous frame's Track) -> motion (voids that
+        were not there before, in and near the fill; off by default)
+    -> grouping (also drops markers the motion stage sees staying put)
+    -> tracking (the previous frame's Track as a prior; off by default)
     -> wire -> walls -> tip -> risk
 
 A switched-off stage passes its input through (the mask stage passes the ``apply_to`` image
@@ -142,8 +145,8 @@ class Chain:
         """Run the chain on a 2-D uint8 ``image`` with pixel spacing ``spacing_mm`` (row, col)
         in mm. ``seed_xy`` ([x, y] px) overrides the preset's seed; ``params``, when given,
         replaces the chain's parameters from now on. ``previous`` is the previous frame's
-        ``FrameResult.track``, the tracking stage's prior; it is ignored unless both frame
-        indices are known and this one is the next."""
+        ``FrameResult.track``: the tracking stage's prior and the motion stage's recent frames;
+        it is ignored unless both frame indices are known and this one is the next."""
         clock = self.clock
         t_start = clock()
         if params is not None:
@@ -204,7 +207,7 @@ class Chain:
              lambda: self._motion(p, image, outs["mask"].value, previous))
         step("grouping", ("input", "mask", "templates", "blobs", "dog", "motion"), spacing,
              lambda: self._grouping(p, outs, spacing))
-        step("tracking", ("input", "mask", "grouping"), None if previous is None else previous.key,
+        step("tracking", ("input", "mask", "grouping", "motion"), None if previous is None else previous.key,
              lambda: self._tracking(p, outs, previous))
         step("wire", ("tracking", "mask"), spacing, lambda: self._wire(p, outs, spacing))
         step("walls", ("wire", "mask"), spacing, lambda: self._walls(p, outs, spacing))
@@ -439,13 +442,17 @@ class Chain:
             found = grouping.merge_close(found.subset(keep).moved_to(placed.xy[keep]), distance_px=distance_px)
             if not len(found.xy):
                 return _Out(found, "no marker passed the round-void test")
-        below = p["motion"]["static_below"]
-        if below > 0 and moved.darkening is not None and len(found.xy):
-            still = motion.static_markers(moved.at(found.xy), below=below, moved=p["motion"]["threshold"])
-            found = found.subset(~still)
-            if still.any() and not len(found.xy):
-                return _Out(found, "every marker stayed put while the wire moved")
+        found = found.subset(~Chain._staying_put(p, moved, found.xy))
         return _Out(found, None if len(found.xy) else "no marker candidates")
+
+    @staticmethod
+    def _staying_put(p: Params, moved: motion.Motion, xy: np.ndarray) -> np.ndarray:
+        """Which markers at ``xy`` did not darken against the motion stage's background while
+        most did (``motion.static_below``; none when it is 0 or the stage gave no map)."""
+        below = p["motion"]["static_below"]
+        if below <= 0 or moved.darkening is None or not len(xy):
+            return np.zeros(len(xy), bool)
+        return motion.static_markers(moved.at(xy), below=below, moved=p["motion"]["threshold"])
 
     @staticmethod
     def _tracking(p: Params, outs: dict[str, _Out], previous: tracking.Track | None) -> _Out:
@@ -461,6 +468,12 @@ class Chain:
             min_roundness=g["refine_min_roundness"], radius_px=g["refine_radius_px"],
             ring_width_px=g["refine_ring_width_px"], still_px=s["still_px"], moved_px=s["moved_px"],
             static_reach_px=s["static_reach_px"], static_confirm=s["static_confirm"])
+        # a recovered marker where the motion stage sees a spot staying put is not put back
+        put_back = Chain._staying_put(p, outs["motion"].value, tracked.markers.xy) & (tracked.coast > 0)
+        if put_back.any():
+            keep = ~put_back
+            tracked = replace(tracked, markers=tracked.markers.subset(keep), age=tracked.age[keep],
+                              coast=tracked.coast[keep])
         if outs["mask"].value.lumen is None:
             return _Out(tracked, "no vessel mask: nothing to track in")
         if previous is None:

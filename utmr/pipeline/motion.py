@@ -6,8 +6,8 @@ that has moved on no longer darkens it); the difference ``blur(background) - blu
 (Gaussian blurs of ``sigma_px``) is in units of its robust spread over the lumen (1.4826 x the
 median absolute deviation about its median, on the mask shrunk by 3 px). Its local maxima above
 a threshold are candidates. Unlike a test on the frame alone, this finds a void that touches the
-wall, where the frame is dark anyway, and it never fires on what stays put (air bubbles, clips,
-the wall itself). A marker that holds still for as many frames as the background spans fades
+wall, where the frame is dark anyway, and it does not fire on what stays put (air bubbles, clips,
+the wall itself); :func:`static_markers` uses that to tell such spots among the markers. A marker that holds still for as many frames as the background spans fades
 from it; the other detectors and the tracking stage still see it.
 
 Conventions as in :mod:`.markers`: a point is ``[x, y]`` in px (x = column, y = row), the
@@ -29,6 +29,10 @@ from utmr.pipeline.windows import square_offsets
 
 MOTION_SOURCE = -3
 """``Candidates.source`` value of a candidate found by :func:`detect_motion`."""
+
+SPREAD_FLOOR = 0.5
+"""The darkening's spread (its noise) is taken as at least this many gray levels: a frame whose
+lumen is saturated or nearly noise-free does not turn its smallest changes into peaks."""
 
 
 def background(frames: Sequence[np.ndarray]) -> np.ndarray:
@@ -91,8 +95,10 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     half-side in px of the square in which a peak must be the largest; ``roi`` limits where
     centres may lie; ``mask`` (rows, cols) bool, when given, is the lumen: candidates whose
     pixel is more than ``search_margin_px`` px (int, >= 0) outside it are dropped, and the noise
-    is measured inside it (over the search area without one, or when its interior is too small).
-    Centres are refined by a parabola through each peak and its neighbours along x and y. The
+    is measured inside it (over the whole window searched, ``roi`` grown by the blur's reach,
+    without one or when its interior is too small; at least :data:`SPREAD_FLOOR` gray levels).
+    Centres are refined by a parabola through each peak and its neighbours along x and y (by up
+    to half a pixel, so a centre may lie that much outside ``roi``). The
     score is the darkening relative to the background's blurred level, clipped to [0, 1]; the
     size (px) the diameter of a disc as large as the pixels within 4 px whose difference is at
     least half the peak's. Returns them with the darkening map (:class:`Motion`).
@@ -118,7 +124,7 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Motion(Candidates.empty())
-    pad = int(np.ceil(3.0 * sigma_px)) + 1
+    pad = max(int(np.ceil(3.0 * sigma_px)) + 1, int(min_separation_px))  # the peak test sees its whole square
     cx0, cy0 = max(x0 - pad, 0), max(y0 - pad, 0)
     cx1, cy1 = min(x1 + pad, img.shape[1]), min(y1 + pad, img.shape[0])
     window = (slice(cy0, cy1), slice(cx0, cx1))
@@ -177,13 +183,13 @@ def _kernel(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _centre_and_spread(values: np.ndarray, where: np.ndarray | None) -> tuple[float, float]:
     """The median of ``values`` at ``where`` (everywhere if None) and 1.4826 x the median
-    absolute deviation about it (at least 1e-6), from every k-th pixel (about
+    absolute deviation about it (at least :data:`SPREAD_FLOOR`), from every k-th pixel (about
     :data:`~utmr.pipeline.dog.NOISE_SAMPLES` of them)."""
     n = values.size if where is None else int(np.count_nonzero(where))
     stride = max(1, n // NOISE_SAMPLES)
     v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
     centre = float(_median(v))
-    return centre, max(1.4826 * float(_median(np.abs(v - np.float32(centre)))), 1e-6)
+    return centre, max(1.4826 * float(_median(np.abs(v - np.float32(centre)))), SPREAD_FLOOR)
 
 
 def _spot_diameter(z: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:

@@ -507,7 +507,8 @@ SCHEMA: tuple[Stage, ...] = (
     _stage("motion", "Moving voids",
            "Dark spots the recent frames did not have (frames in order): this frame against the "
            "brightest of the previous ones at each pixel, in noise units. The wire moves and the "
-           "scene stays put, so this finds voids on the wall and never fires on bubbles or clips.",
+           "scene stays put, so this finds voids on the wall and does not fire on bubbles or clips "
+           "that stay put.",
            [
                _p("frames", "int", 6, 1, 30, 1, unit="frames",
                  help="Previous frames whose brightest value at each pixel is the background."),
@@ -527,7 +528,7 @@ SCHEMA: tuple[Stage, ...] = (
                       "as spots staying put (bubbles, clips), when most markers darkened by the "
                       "threshold (the wire moved); 0 drops none."),
            ],
-           default_enabled=False, required=False, ordered=(("min_frames", "frames"),)),
+           default_enabled=False, required=False, ordered=(("min_frames", "frames"), ("static_below", "threshold"))),
     _stage("grouping", "Grouping",
            "Candidates closer than a distance are one marker at their score-weighted centroid, optionally "
            "moved to its void's detrended dark centroid.",
