@@ -81,17 +81,38 @@ SELECTED_COLOR = (255, 255, 0)
 Predictor = Callable[[int], np.ndarray]
 
 
+PREDICTOR_WARMUP_FRAMES = 12
+"""Frames the chain predictor runs before the one asked for when it has no track of the frame
+before it (the tracking and motion stages' prior)."""
+PREDICTOR_TRACKS = 64
+"""Tracks the chain predictor keeps (the latest)."""
+
+
 def chain_predictor(scan: Scan, params) -> Predictor:
-    """``predict(i)``: the processing chain's markers ``(m, 2)`` [x, y] px on frame ``i`` of
-    ``scan`` (the series window, as ``utmr detect`` sees it). Raises ImportError without the
+    """``predict(i)``: the processing chain's detections ``(m, 2)`` [x, y] px on frame ``i`` of
+    ``scan`` (the series window, as ``utmr detect`` sees it: with the previous frame's track as
+    the prior; without one, up to :data:`PREDICTOR_WARMUP_FRAMES` frames before ``i`` are run
+    first to build it). Not thread-safe: one caller at a time. Raises ImportError without the
     pipeline."""
     from utmr.pipeline.chain import Chain
 
     chain = Chain(params)
+    tracks: dict = {}
 
     def predict(index: int) -> np.ndarray:
-        result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, frame_index=index)
-        return np.asarray(result.markers.xy, dtype=np.float64).reshape(-1, 2)
+        start = index
+        while start > 0 and index - start < PREDICTOR_WARMUP_FRAMES and start - 1 not in tracks:
+            start -= 1
+        previous = tracks.get(start - 1)
+        for i in range(start, index + 1):
+            result = chain.run(scan.display(i), spacing_mm=scan.pixel_spacing_mm, frame_index=i,
+                               previous=previous)
+            previous = result.track
+            tracks.pop(i, None)
+            tracks[i] = previous  # the latest last
+        while len(tracks) > PREDICTOR_TRACKS:
+            del tracks[next(iter(tracks))]
+        return np.asarray(result.detected_xy, dtype=np.float64).reshape(-1, 2)
 
     return predict
 
