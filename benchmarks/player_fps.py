@@ -112,9 +112,11 @@ def rerender_latency(app, player, repeats: int = 30) -> list[float]:
 def chain_only_ms(scan, params: Params, n: int = 30) -> float:
     chain = Chain(params, cache=False)
     times = []
-    for i in range(min(n, scan.n_frames)):
+    result = None
+    for i in range(min(n, scan.n_frames)):  # in order, each with the last one's track
         t0 = time.perf_counter()
-        result = chain.run(scan.display(i), spacing_mm=scan.pixel_spacing_mm, frame_index=i)
+        result = chain.run(scan.display(i), spacing_mm=scan.pixel_spacing_mm, frame_index=i,
+                           previous=None if result is None else result.track)
         result.images["input"]
         times.append((time.perf_counter() - t0) * 1000.0)
     return float(statistics.median(times))

@@ -469,7 +469,22 @@ def test_chain_runner_keeps_a_bounded_number_of_tracks(monkeypatch):
     runner = player_page.ChainRunner()
     for frame in (0, 1, 2, 3, 4, 1):  # a jump back to frame 1 at the end: its track is the newest
         runner(ChainRequest(0, 1, frame, scan.display(frame), scan.pixel_spacing_mm, params))
-    assert list(runner.tracks) == [3, 4, 1]
+    assert list(runner.history.tracks) == [3, 4, 1]
     moved = runner(ChainRequest(0, 1, 2, scan.display(2), scan.pixel_spacing_mm,
                                 apply_overrides(params, ["wire.border_margin_px=3"])))
     assert moved.reasons["tracking"] == "no previous frame"  # the wire stage picks what a track keeps
+
+
+def test_chain_runner_builds_the_prior_of_a_frame_it_jumps_to():
+    from utmr.gui.latest import ChainRequest
+    from utmr.gui.player_page import ChainRunner
+    from utmr.pipeline import load_preset
+
+    scan = generate_phantom("good_contrast", seed=0, n_frames=14).to_scan()
+    params = load_preset(preset_path("phantom"))
+    expected = detect_scan(scan, params)
+    runner = ChainRunner()
+    jumped = runner(ChainRequest(0, 1, 12, scan.display(12), scan.pixel_spacing_mm, params, frames=scan.display))
+    assert "tracking" not in jumped.reasons and "motion" not in jumped.reasons
+    assert jumped.detected_xy == pytest.approx(expected.frames[12].points)  # frames 2-11 ran first
+    assert sorted(runner.history.tracks) == list(range(2, 13))

@@ -335,14 +335,14 @@ def test_standalone_window_and_screenshot_on_the_real_series(qtbot, kcl_series, 
 
 
 def test_chain_predictor_gives_what_detect_gives_with_the_prior_built_first():
-    from utmr.labeler.widget import PREDICTOR_WARMUP_FRAMES, chain_predictor
+    from utmr.labeler.widget import chain_predictor
     from utmr.phantom import generate_phantom
     from utmr.pipeline import detect_scan, load_preset
     from utmr.resources import preset_path
 
-    scan = generate_phantom("good_contrast", seed=0, n_frames=PREDICTOR_WARMUP_FRAMES + 2).to_scan()
-    params = load_preset(preset_path("phantom"))  # tracking and motion on: both need the prior
+    scan = generate_phantom("good_contrast", seed=0, n_frames=12).to_scan()
+    params = load_preset(preset_path("phantom"))  # tracking and motion on (10 frames): both need the prior
     expected = detect_scan(scan, params)
     predict = chain_predictor(scan, params)
-    for index in (9, 4, 5, PREDICTOR_WARMUP_FRAMES):  # a jump, back, on, and the last with a full warm-up
+    for index in (9, 4, 5, 11):  # a jump (frames 0-8 run first), back, on, and on past a gap
         assert predict(index) == pytest.approx(expected.frames[index].points), index

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -109,8 +110,9 @@ class ResultGate:
 class ChainRequest:
     """One frame to process: ``image`` uint8 (rows, cols), ``spacing_mm`` (row, col), the
     ``params`` to use, the ``frame`` index, the ``scan_key`` of the scan it came from, the
-    request's ``seq`` number, and the display images to ``prepare`` in the worker (so the GUI
-    thread only draws)."""
+    request's ``seq`` number, the display images to ``prepare`` in the worker (so the GUI
+    thread only draws), and ``frames``, which gives any other frame's image by index (safe to
+    call in the worker) for building the frame's tracking prior, or None."""
 
     seq: int
     scan_key: int
@@ -119,6 +121,7 @@ class ChainRequest:
     spacing_mm: tuple[float, float]
     params: Any
     prepare: tuple[str, ...] = ()
+    frames: Callable[[int], np.ndarray] | None = None
 
 
 @dataclass(frozen=True, eq=False)

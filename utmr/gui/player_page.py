@@ -56,7 +56,7 @@ from utmr.pipeline.result import IMAGE_NAMES, FrameResult
 from utmr.pipeline.risk import BOX_RGB, MARKER_RGB, MIN_RGB
 from utmr.pipeline.schema import SCHEMA, STAGE_NAMES
 from utmr.pipeline.slicing import log_histogram
-from utmr.pipeline.tracking import Track
+from utmr.pipeline.history import TrackHistory
 from utmr.points import save_points
 from utmr.resources import PRESETS_DIR, ui_path
 from utmr.scan import Scan
@@ -83,26 +83,27 @@ class ChainRunner:
     """Runs requests on one :class:`Chain` (in the worker thread only; it keeps the cache).
 
     Each frame's tracking prior is the track of the last run of the frame before it on the same
-    scan with the same detection parameters (the stages up to the wire stage): frames
-    played in order, none skipped, each have their prior; after a change to those parameters,
-    or a jump, the frames are tracked afresh from the frame shown."""
+    scan with the same detection parameters (the stages up to the wire stage). A frame without
+    one (after a jump, or a change to those parameters) has the frames before it run first when
+    the request can give them (:class:`~utmr.pipeline.history.TrackHistory`), so it shows what
+    ``utmr detect`` gives, or nearly."""
 
     def __init__(self) -> None:
         self.chain = Chain()
-        self.tracks: dict[int, Track] = {}
+        self.history = TrackHistory(self.chain, max_tracks=MAX_TRACKS)
         self._tracks_for: tuple | None = None
 
     def __call__(self, request: ChainRequest) -> FrameResult:
         detection = (request.scan_key,) + tuple(request.params.stage_key(name) for name in TRACKED_STAGES)
         if self._tracks_for != detection:
-            self.tracks.clear()
+            self.history.clear()
             self._tracks_for = detection
-        result = self.chain.run(request.image, spacing_mm=request.spacing_mm, frame_index=request.frame,
-                                params=request.params, previous=self.tracks.get(request.frame - 1))
-        self.tracks.pop(request.frame, None)
-        self.tracks[request.frame] = result.track  # the latest last
-        while len(self.tracks) > MAX_TRACKS:
-            del self.tracks[next(iter(self.tracks))]
+
+        def frame_of(index: int) -> np.ndarray:
+            return request.image if index == request.frame else request.frames(index)
+
+        result = self.history.run(frame_of, request.frame, spacing_mm=request.spacing_mm, params=request.params,
+                                  reach=None if request.frames is not None else 0)
         for name in request.prepare:
             result.images[name]
         return result
@@ -372,7 +373,8 @@ class PlayerPage(QWidget):
         stage = self.stage()
         prepare = tuple(dict.fromkeys((stage, "input", "second_pass")))
         self.live.submit(ChainRequest(self.gate.issue(), self.session.scan_key, index, image,
-                                      self.scan.pixel_spacing_mm, self.session.params, prepare))
+                                      self.scan.pixel_spacing_mm, self.session.params, prepare,
+                                      frames=self.scan.display))
 
     def _on_reply(self, reply: ChainReply) -> None:
         if reply.request.scan_key != self.session.scan_key or not self.gate.accept(reply.request.seq):

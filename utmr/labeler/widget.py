@@ -81,37 +81,19 @@ SELECTED_COLOR = (255, 255, 0)
 Predictor = Callable[[int], np.ndarray]
 
 
-PREDICTOR_WARMUP_FRAMES = 12
-"""Frames the chain predictor runs before the one asked for when it has no track of the frame
-before it (the tracking and motion stages' prior)."""
-PREDICTOR_TRACKS = 64
-"""Tracks the chain predictor keeps (the latest)."""
-
-
 def chain_predictor(scan: Scan, params) -> Predictor:
     """``predict(i)``: the processing chain's detections ``(m, 2)`` [x, y] px on frame ``i`` of
     ``scan`` (the series window, as ``utmr detect`` sees it: with the previous frame's track as
-    the prior; without one, up to :data:`PREDICTOR_WARMUP_FRAMES` frames before ``i`` are run
-    first to build it). Not thread-safe: one caller at a time. Raises ImportError without the
-    pipeline."""
+    the prior, the frames before it run first when needed, see
+    :class:`~utmr.pipeline.history.TrackHistory`). Not thread-safe: one caller at a time.
+    Raises ImportError without the pipeline."""
     from utmr.pipeline.chain import Chain
+    from utmr.pipeline.history import TrackHistory
 
-    chain = Chain(params)
-    tracks: dict = {}
+    history = TrackHistory(Chain(params))
 
     def predict(index: int) -> np.ndarray:
-        start = index
-        while start > 0 and index - start < PREDICTOR_WARMUP_FRAMES and start - 1 not in tracks:
-            start -= 1
-        previous = tracks.get(start - 1)
-        for i in range(start, index + 1):
-            result = chain.run(scan.display(i), spacing_mm=scan.pixel_spacing_mm, frame_index=i,
-                               previous=previous)
-            previous = result.track
-            tracks.pop(i, None)
-            tracks[i] = previous  # the latest last
-        while len(tracks) > PREDICTOR_TRACKS:
-            del tracks[next(iter(tracks))]
+        result = history.run(scan.display, index, spacing_mm=scan.pixel_spacing_mm)
         return np.asarray(result.detected_xy, dtype=np.float64).reshape(-1, 2)
 
     return predict
