@@ -488,3 +488,12 @@ def test_chain_runner_builds_the_prior_of_a_frame_it_jumps_to():
     assert "tracking" not in jumped.reasons and "motion" not in jumped.reasons
     assert jumped.detected_xy == pytest.approx(expected.frames[12].points)  # frames 2-11 ran first
     assert sorted(runner.history.tracks) == list(range(2, 13))
+
+
+def test_the_page_builds_missing_priors_only_while_paused(player, qtbot):
+    assert player.prior_source() is not None and not player.playback.playing
+    assert player.prior_source()(3) == pytest.approx(player.scan.display(3))
+    qtbot.mouseClick(player.playButton, Qt.LeftButton)
+    assert player.playback.playing and player.prior_source() is None  # skipped frames stay skipped
+    qtbot.mouseClick(player.playButton, Qt.LeftButton)
+    assert player.prior_source() is not None

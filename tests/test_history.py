@@ -59,3 +59,5 @@ def test_only_the_latest_tracks_are_kept(phantom):
     assert list(history.tracks) == [1, 2, 3]
     history.clear()
     assert not history.tracks
+    with pytest.raises(ValueError, match="max_tracks"):
+        TrackHistory(max_tracks=0)

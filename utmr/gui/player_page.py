@@ -85,8 +85,8 @@ class ChainRunner:
     Each frame's tracking prior is the track of the last run of the frame before it on the same
     scan with the same detection parameters (the stages up to the wire stage). A frame without
     one (after a jump, or a change to those parameters) has the frames before it run first when
-    the request can give them (:class:`~utmr.pipeline.history.TrackHistory`), so it shows what
-    ``utmr detect`` gives, or nearly."""
+    the request gives them (:class:`~utmr.pipeline.history.TrackHistory`; the page does while
+    paused), so it shows what ``utmr detect`` gives, or nearly."""
 
     def __init__(self) -> None:
         self.chain = Chain()
@@ -374,7 +374,16 @@ class PlayerPage(QWidget):
         prepare = tuple(dict.fromkeys((stage, "input", "second_pass")))
         self.live.submit(ChainRequest(self.gate.issue(), self.session.scan_key, index, image,
                                       self.scan.pixel_spacing_mm, self.session.params, prepare,
-                                      frames=self.scan.display))
+                                      frames=self.prior_source()))
+
+    def prior_source(self):
+        """What a request may use to build its frame's missing prior: the scan's frames while
+        paused (a seek, a step or a parameter change shows what ``utmr detect`` gives, or
+        nearly); nothing while playing, so frames the latest-wins queue skips are not run after
+        all (frames played in order have their prior anyway)."""
+        if self.playback is not None and self.playback.playing:
+            return None
+        return self.scan.display
 
     def _on_reply(self, reply: ChainReply) -> None:
         if reply.request.scan_key != self.session.scan_key or not self.gate.accept(reply.request.seq):

@@ -37,6 +37,8 @@ class TrackHistory:
     index. Not thread-safe; :meth:`clear` when the scan or the detection parameters change."""
 
     def __init__(self, chain: Chain | None = None, *, max_tracks: int = 64) -> None:
+        if int(max_tracks) < 1:
+            raise ValueError(f"max_tracks must be at least 1, got {max_tracks}")
         self.chain = chain if chain is not None else Chain()
         self.max_tracks = int(max_tracks)
         self.tracks: dict[int, Track] = {}
@@ -48,7 +50,8 @@ class TrackHistory:
             params: Params | None = None, seed_xy=None, reach: int | None = None) -> FrameResult:
         """Frame ``index`` (its image ``frame_of(index)``, uint8) through the chain with the
         previous frame's track as its prior; without one, up to ``reach`` frames before it
-        (default :func:`prior_frames`) are run first, from the newest one that has a track."""
+        (default :func:`prior_frames`) are run first, starting after the newest frame before it
+        that has a track."""
         params = params if params is not None else self.chain.params
         start = index
         reach = prior_frames(params) if reach is None else int(reach)
