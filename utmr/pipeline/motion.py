@@ -6,9 +6,10 @@ that has moved on no longer darkens it); the difference ``blur(background) - blu
 (Gaussian blurs of ``sigma_px``) is in units of its robust spread over the lumen (1.4826 x the
 median absolute deviation about its median, on the mask shrunk by 3 px). Its local maxima above
 a threshold are candidates. Unlike a test on the frame alone, this finds a void that touches the
-wall, where the frame is dark anyway, and it does not fire on what stays put (air bubbles, clips,
-the wall itself); :func:`static_markers` uses that to tell such spots among the markers. A marker that holds still for as many frames as the background spans fades
-from it; the other detectors and the tracking stage still see it.
+wall, where the frame is dark anyway, and it does not fire on what stays put (air bubbles,
+clips, the wall itself); :func:`static_markers` uses that to tell such spots among the markers.
+A marker that holds still for as many frames as the background spans fades from it; the other
+detectors and the tracking stage still see it.
 
 Conventions as in :mod:`.markers`: a point is ``[x, y]`` in px (x = column, y = row), the
 centre of the top-left pixel is ``(0.0, 0.0)``; ``roi`` is ``(x0, y0, x1, y1)``, end excluded.
@@ -98,10 +99,10 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     is measured inside it (over the whole window searched, ``roi`` grown by the blur's reach,
     without one or when its interior is too small; at least :data:`SPREAD_FLOOR` gray levels).
     Centres are refined by a parabola through each peak and its neighbours along x and y (by up
-    to half a pixel, so a centre may lie that much outside ``roi``). The
-    score is the darkening relative to the background's blurred level, clipped to [0, 1]; the
-    size (px) the diameter of a disc as large as the pixels within 4 px whose difference is at
-    least half the peak's. Returns them with the darkening map (:class:`Motion`).
+    to half a pixel, so a centre may lie that much outside ``roi``). The score is the darkening
+    relative to the background's blurred level, clipped to [0, 1]; the size (px) the diameter
+    of a disc as large as the pixels within 4 px whose difference is at least half the peak's.
+    Returns them with the darkening map (:class:`Motion`).
     """
     img = np.asarray(image)
     if img.ndim != 2:
@@ -178,7 +179,10 @@ def _kernel(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
     its side ``round(8 sigma + 1)``, made odd) and its offsets from the centre."""
     kernel = cv2.getGaussianKernel(int(round(sigma_px * 4 * 2 + 1)) | 1, sigma_px, cv2.CV_64F).ravel()
     half = len(kernel) // 2
-    return kernel, np.arange(-half, half + 1)
+    offsets = np.arange(-half, half + 1)
+    for a in (kernel, offsets):
+        a.flags.writeable = False
+    return kernel, offsets
 
 
 def _centre_and_spread(values: np.ndarray, where: np.ndarray | None) -> tuple[float, float]:
