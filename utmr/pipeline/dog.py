@@ -31,7 +31,8 @@ import functools
 import cv2
 import numpy as np
 
-from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, refine_dark_centroid
+from utmr.pipeline.markers import (Candidates, _clip_roi, _parabolic_offsets, checked_mask, plateau_peaks,
+                                   refine_dark_centroid)
 from utmr.pipeline.vessel_mask import grow_into_bright
 from utmr.pipeline.windows import square_offsets
 
@@ -141,11 +142,7 @@ def detect_dog(
         raise ValueError(f"lumen_grow_px must be at least 0, got {lumen_grow_px}")
     if not 0.0 <= lumen_grow_level <= 1.0:
         raise ValueError(f"lumen_grow_level must lie in 0..1, got {lumen_grow_level}")
-    m = None
-    if mask is not None:
-        m = np.asarray(mask, bool)
-        if m.shape != img.shape:
-            raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+    m = checked_mask(mask, img.shape)
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Candidates.empty()
@@ -179,12 +176,9 @@ def detect_dog(
     # the response's noise (a median) only when a peak is left for its test
     if min_snr > 0 and peaks.any():
         peaks &= response >= min_snr * _noise(response, interior)
-    flat = np.flatnonzero(peaks)
+    flat = plateau_peaks(peaks)
     if flat.size == 0:
         return Candidates.empty()
-    # a plateau of equal responses gives one candidate: the first pixel of each 8-connected group
-    _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
-    flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]
     ys, xs = np.divmod(flat, response.shape[1])
     ys, xs = _spot_like(peak, ys, xs, float(max_elongation))
     if max_depth < 1.0 and lumen is not None and ys.size:

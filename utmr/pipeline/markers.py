@@ -91,6 +91,26 @@ def mask_bbox(mask: np.ndarray, margin_px: int = 0) -> tuple[int, int, int, int]
     return max(x - margin_px, 0), max(y - margin_px, 0), min(x + bw + margin_px, w), min(y + bh + margin_px, h)
 
 
+def checked_mask(mask, shape) -> np.ndarray | None:
+    """``mask`` as a bool array of ``shape`` (None stays None); ValueError if its shape differs."""
+    if mask is None:
+        return None
+    m = np.asarray(mask, bool)
+    if m.shape != tuple(shape):
+        raise ValueError(f"mask shape {m.shape} differs from image shape {tuple(shape)}")
+    return m
+
+
+def plateau_peaks(peaks: np.ndarray) -> np.ndarray:
+    """Flat indices of the True pixels of ``peaks`` (2-D bool), one per 8-connected group (its
+    first pixel in row order): a plateau of equal maxima gives one candidate."""
+    flat = np.flatnonzero(peaks)
+    if flat.size == 0:
+        return flat
+    _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
+    return flat[np.unique(labels.ravel()[flat], return_index=True)[1]]
+
+
 def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
     h, w = shape
     if roi is None:
@@ -480,11 +500,7 @@ def detect_blobs(
         return Candidates.empty()
     kp = np.array([(k.pt[0] + cx0, k.pt[1] + cy0, k.size) for k in keypoints], np.float64)
     size = np.maximum(kp[:, 2], 1.0)
-    m = None
-    if mask is not None:
-        m = np.asarray(mask, bool)
-        if m.shape != img.shape:
-            raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+    m = checked_mask(mask, img.shape)
     xy, score, lumen_ring = _refine(img, kp[:, :2], 0.5 * size[:, None], m, 2)
     keep = (xy[:, 0] >= x0 - 0.5) & (xy[:, 0] < x1 - 0.5) & (xy[:, 1] >= y0 - 0.5) & (xy[:, 1] < y1 - 0.5)
     if m is not None:

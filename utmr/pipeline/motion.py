@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from utmr.pipeline.dog import NOISE_SAMPLES, VOID_REACH_PX, _interior, _median
-from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets
+from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, checked_mask, plateau_peaks
 from utmr.pipeline.windows import square_offsets
 
 MOTION_SOURCE = -3
@@ -117,11 +117,7 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
         raise ValueError(f"min_separation_px must be at least 1, got {min_separation_px}")
     if int(search_margin_px) < 0:
         raise ValueError(f"search_margin_px must be at least 0, got {search_margin_px}")
-    m = None
-    if mask is not None:
-        m = np.asarray(mask, bool)
-        if m.shape != img.shape:
-            raise ValueError(f"mask shape {m.shape} differs from image shape {img.shape}")
+    m = checked_mask(mask, img.shape)
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
     if x1 <= x0 or y1 <= y0:
         return Motion(Candidates.empty())
@@ -144,11 +140,9 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     if lumen is not None:
         reach = 2 * int(search_margin_px) + 1
         peaks &= cv2.dilate(lumen.view(np.uint8), np.ones((reach, reach), np.uint8)).view(bool)
-    flat = np.flatnonzero(peaks)
+    flat = plateau_peaks(peaks)
     if flat.size == 0:
         return Motion(Candidates.empty(), difference, (cx0, cy0))
-    _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
-    flat = flat[np.unique(labels.ravel()[flat], return_index=True)[1]]  # one per plateau
     ys, xs = np.divmod(flat, difference.shape[1])
     dx, dy = _parabolic_offsets(difference, ys, xs)
     xy = np.column_stack([xs + dx + cx0, ys + dy + cy0]).astype(np.float64)
