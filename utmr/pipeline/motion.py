@@ -57,6 +57,11 @@ class Motion:
     darkening: np.ndarray | None = None
     origin: tuple[int, int] = (0, 0)
 
+    @functools.cached_property
+    def _near(self) -> np.ndarray:
+        """The darkening's largest value within one pixel (3 x 3), computed once."""
+        return cv2.dilate(self.darkening, np.ones((3, 3), np.uint8))
+
     def at(self, xy: np.ndarray) -> np.ndarray:
         """The largest darkening (noise units) within one pixel (3 x 3) of each point ``xy``
         ((m, 2) [x, y] px); NaN outside the map."""
@@ -64,7 +69,7 @@ class Motion:
         out = np.full(len(xy), np.nan)
         if self.darkening is None or not len(xy):
             return out
-        near = cv2.dilate(self.darkening, np.ones((3, 3), np.uint8))
+        near = self._near
         col = np.floor(xy[:, 0] + 0.5).astype(np.intp) - self.origin[0]
         row = np.floor(xy[:, 1] + 0.5).astype(np.intp) - self.origin[1]
         inside = (col >= 0) & (col < near.shape[1]) & (row >= 0) & (row < near.shape[0])
