@@ -443,6 +443,9 @@ def test_write_phantom_dicom_headers_and_truth(tmp_path):
     scan = read_scan(out)
     assert np.array_equal(scan.raw, phantom.frames)
     assert scan.header["model"] == "synthetic phantom"
+    in_memory = phantom.to_scan()
+    assert scan.window == in_memory.window  # the files and the phantom in memory show the same grays
+    assert all(np.array_equal(scan.display(i), in_memory.display(i)) for i in range(scan.n_frames))
     truth = load_points(out / "truth.json")
     check_matches_scan(truth, scan)
     assert truth.scan == scan.name == "series:good_contrast"  # utmr compare sees one scan

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from utmr.atomic import atomic_directory, atomic_write_bytes
-from utmr.phantom.generate import Phantom, display_window, sequence_name, sequence_variant
+from utmr.phantom.generate import Phantom, frame_window, sequence_name, sequence_variant
 
 TRUTH_NAME = "truth.json"
 STUDY_DATE = "20240101"
@@ -118,7 +118,7 @@ def _datasets(phantom: Phantom):
         ds.BitsStored = c.bits_stored
         ds.HighBit = c.bits_stored - 1
         ds.PixelRepresentation = 0
-        center, width = (round(v) for v in display_window(rescaled[i]))
+        center, width = frame_window(rescaled[i])
         ds.WindowCenter = f"{center:g}"
         ds.WindowWidth = f"{width:g}"
         ds.RescaleIntercept = f"{intercept:g}"

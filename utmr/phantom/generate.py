@@ -366,6 +366,21 @@ def display_window(rescaled: np.ndarray) -> tuple[float, float]:
     return (low + high) / 2.0, high - low
 
 
+def frame_window(rescaled: np.ndarray) -> tuple[int, int]:
+    """The ``(center, width)`` a frame's DICOM header carries: :func:`display_window` of that
+    frame, rounded to whole rescaled units."""
+    center, width = display_window(rescaled)
+    return round(center), round(width)
+
+
+def series_window(rescaled_frames: np.ndarray) -> tuple[float, float]:
+    """The series window a reader of the phantom's DICOM series takes (the median over the
+    frames of :func:`frame_window`, as :func:`utmr.scan.read_scan` does), so the phantom in
+    memory and read back from its files show the same gray levels."""
+    windows = np.array([frame_window(frame) for frame in rescaled_frames], np.float64)
+    return float(np.median(windows[:, 0])), float(np.median(windows[:, 1]))
+
+
 def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: int | None = None,
                      n_frames: int | None = None) -> Phantom:
     """A synthetic MR guidewire scan with its truth, deterministic for a given ``seed``.
@@ -387,7 +402,7 @@ def generate_phantom(scenario: str | PhantomConfig = "good_contrast", *, seed: i
         frames[i] = to_stored(rician_magnitude(image, config.noise_sigma, rng_noise), config)
         truth.append(scene.truth_at(t, np.abs(image).astype(np.float32)))
     slope = float(config.rescale_slope)
-    window = display_window(frames.astype(np.float32) * np.float32(slope))
+    window = series_window(frames.astype(np.float32) * np.float32(slope))
     return Phantom(
         frames=frames,
         rescale=(slope, 0.0),
