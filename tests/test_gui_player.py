@@ -484,10 +484,12 @@ def test_chain_runner_builds_the_prior_of_a_frame_it_jumps_to():
     params = load_preset(preset_path("phantom"))
     expected = detect_scan(scan, params)
     runner = ChainRunner()
-    jumped = runner(ChainRequest(0, 1, 12, scan.display(12), scan.pixel_spacing_mm, params, frames=scan.display))
+    jumped = runner(ChainRequest(0, 1, 10, scan.display(10), scan.pixel_spacing_mm, params, frames=scan.display))
     assert "tracking" not in jumped.reasons and "motion" not in jumped.reasons
-    assert jumped.detected_xy == pytest.approx(expected.frames[12].points)  # frames 2-11 ran first
-    assert sorted(runner.history.tracks) == list(range(2, 13))
+    assert jumped.detected_xy == pytest.approx(expected.frames[10].points)  # frames 0-9 ran first (motion.frames)
+    assert sorted(runner.history.tracks) == list(range(0, 11))
+    later = runner(ChainRequest(0, 1, 13, scan.display(13), scan.pixel_spacing_mm, params, frames=scan.display))
+    assert "motion" not in later.reasons and sorted(runner.history.tracks) == list(range(0, 14))  # 11, 12 first
 
 
 def test_the_page_builds_missing_priors_only_while_paused(player, qtbot):
