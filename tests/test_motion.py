@@ -146,8 +146,8 @@ def test_motion_stage_finds_more_markers_on_the_phantom():
     preset = load_preset(preset_path("phantom"))
     on = score_run(truth, detect_scan(scan, preset), cutoff_mm=5.0).totals
     off = score_run(truth, detect_scan(scan, apply_overrides(preset, ["motion.enabled=false"])), cutoff_mm=5.0).totals
-    assert on.recall >= off.recall + 0.01  # measured: 0.934 -> 0.951, voids on the wall
-    assert on.precision >= off.precision + 0.01  # measured: 0.934 -> 0.957, spots staying put dropped
+    assert on.recall >= off.recall + 0.01  # measured: 0.940 -> 0.963, voids on the wall
+    assert on.precision >= off.precision + 0.01  # measured: 0.948 -> 0.963, spots staying put dropped
 
 
 def test_the_background_level_at_the_peaks_is_the_blurred_background():

@@ -230,7 +230,7 @@ def test_tracking_finds_more_markers_on_the_phantom():
     on = score_run(truth, detect_scan(scan, preset), cutoff_mm=5.0).totals
     off = score_run(truth, detect_scan(scan, apply_overrides(preset, ["tracking.enabled=false"])),
                     cutoff_mm=5.0).totals
-    assert on.recall >= off.recall + 0.03  # measured: 0.81 -> 0.92
+    assert on.recall >= off.recall + 0.03  # measured: 0.911 -> 0.965
     assert on.precision >= off.precision - 0.03
 
 
