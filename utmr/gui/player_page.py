@@ -50,13 +50,13 @@ from utmr.gui.session import Session
 from utmr.gui.settings import Settings
 from utmr.gui.workers import LiveChain, Task
 from utmr.pipeline.chain import Cancelled, Chain, detect_scan
+from utmr.pipeline.history import TrackHistory
 from utmr.pipeline.markers import cut_template
 from utmr.pipeline.params import Params, PresetError, load_preset
 from utmr.pipeline.result import IMAGE_NAMES, FrameResult
 from utmr.pipeline.risk import BOX_RGB, MARKER_RGB, MIN_RGB
 from utmr.pipeline.schema import SCHEMA, STAGE_NAMES
 from utmr.pipeline.slicing import log_histogram
-from utmr.pipeline.history import TrackHistory
 from utmr.points import save_points
 from utmr.resources import PRESETS_DIR, ui_path
 from utmr.scan import Scan

@@ -634,11 +634,10 @@ class Chain:
         """What the next frame takes as ``previous``; with the motion stage on, the latest
         ``motion.frames`` input frames up to this one (``image_key``, the frame's checksum when
         the chain caches, is its identity)."""
-        track = tracking.Track(frame_index, found, age, coast, still_xy)
         if not p.enabled("motion"):
-            return track
-        if previous is not None:
-            track = replace(track, recent=previous.recent, recent_ids=previous.recent_ids)
+            return tracking.Track(frame_index, found, age, coast, still_xy)
+        recent, ids = ((), ()) if previous is None else (previous.recent, previous.recent_ids)
+        track = tracking.Track(frame_index, found, age, coast, still_xy, recent, ids)
         return track.with_frame(image, p["motion"]["frames"], image_key)
 
 

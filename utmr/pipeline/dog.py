@@ -237,13 +237,19 @@ def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
 
 def _noise(values: np.ndarray, where: np.ndarray | None) -> float:
     """1.4826 x the median absolute deviation of ``values`` (finite) at ``where`` (everywhere
-    if None), from every k-th pixel (k such that about :data:`NOISE_SAMPLES` of them are used);
-    at least 1e-6."""
+    if None), from a sample (:func:`robust_centre_and_spread`); at least 1e-6."""
+    return robust_centre_and_spread(values, where, floor=1e-6)[1]
+
+
+def robust_centre_and_spread(values: np.ndarray, where: np.ndarray | None, *, floor: float) -> tuple[float, float]:
+    """The median of ``values`` (finite) at ``where`` (everywhere if None) and 1.4826 x the
+    median absolute deviation about it (at least ``floor``), from every k-th pixel (k such that
+    about :data:`NOISE_SAMPLES` of them are used)."""
     n = values.size if where is None else int(np.count_nonzero(where))
     stride = max(1, n // NOISE_SAMPLES)
     v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
-    deviation = np.abs(v - _median(v))
-    return max(1.4826 * float(_median(deviation)), 1e-6)
+    centre = _median(v)
+    return float(centre), max(1.4826 * float(_median(np.abs(v - centre))), floor)
 
 
 def _median(v: np.ndarray):

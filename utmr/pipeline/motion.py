@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from utmr.pipeline.dog import NOISE_SAMPLES, VOID_REACH_PX, _interior, _median
+from utmr.pipeline.dog import VOID_REACH_PX, _interior, robust_centre_and_spread
 from utmr.pipeline.markers import Candidates, _clip_roi, _parabolic_offsets, checked_mask, plateau_peaks
 from utmr.pipeline.windows import square_offsets
 
@@ -134,7 +134,7 @@ def detect_motion(image: np.ndarray, frames: Sequence[np.ndarray], *, threshold:
     # blur(background) - blur(frame), as one blur of the difference
     difference = _blur(np.subtract(bright, img[window], dtype=np.float32), sigma_px)
     lumen = None if m is None else np.ascontiguousarray(m[window])
-    centre, spread = _centre_and_spread(difference, _interior(lumen))
+    centre, spread = robust_centre_and_spread(difference, _interior(lumen), floor=SPREAD_FLOOR)
     difference -= np.float32(centre)
     difference /= np.float32(spread)  # noise units, 0 where nothing changed
     side = 2 * int(min_separation_px) + 1
@@ -182,17 +182,6 @@ def _kernel(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
     for a in (kernel, offsets):
         a.flags.writeable = False
     return kernel, offsets
-
-
-def _centre_and_spread(values: np.ndarray, where: np.ndarray | None) -> tuple[float, float]:
-    """The median of ``values`` at ``where`` (everywhere if None) and 1.4826 x the median
-    absolute deviation about it (at least :data:`SPREAD_FLOOR`), from every k-th pixel (about
-    :data:`~utmr.pipeline.dog.NOISE_SAMPLES` of them)."""
-    n = values.size if where is None else int(np.count_nonzero(where))
-    stride = max(1, n // NOISE_SAMPLES)
-    v = values.ravel()[::stride] if where is None else values.ravel()[::stride][where.ravel()[::stride]]
-    centre = float(_median(v))
-    return centre, max(1.4826 * float(_median(np.abs(v - np.float32(centre)))), SPREAD_FLOOR)
 
 
 def _spot_diameter(z: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
