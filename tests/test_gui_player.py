@@ -342,6 +342,16 @@ def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_d
     player.seek(5)
     settle(player, qtbot)
     assert player.reply.request.frame == 5
+    if kcl.is_file():  # kcl.json's search window: the edges are computed in it, and it is drawn
+        player.set_stage("edges")
+        settle(player, qtbot)
+        assert player.reply.result.window is not None
+        assert "search window" in player.processedTitle.text()
+        assert len(player.processedView.layer_items("window")) == 1
+        window.grab().save(str(screenshot_dir / "player_real_window.png"))
+        player.set_stage("overlay")
+        settle(player, qtbot)
+        assert not player.processedView.layer_items("window")
     player.seek(0)  # the markers are in the early frames
     settle(player, qtbot)
     window.grab().save(str(screenshot_dir / "player_real.png"))

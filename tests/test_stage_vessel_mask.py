@@ -42,6 +42,14 @@ def test_fill_over_the_area_limit_is_reported():
         flood_fill_mask(image, (10, 10), max_area_fraction=0.5)
 
 
+def test_area_limit_of_a_window_is_a_fraction_of_its_frame():
+    image = np.zeros((50, 50), np.uint8)
+    image[:, 45] = 255  # the fill: 2250 px, 90 % of the window, 22.5 % of a 100 x 100 frame
+    assert flood_fill_mask(image, (10, 10), max_area_fraction=0.5, frame_area_px=100 * 100).sum() == 2250
+    with pytest.raises(MaskError, match="floods 22 % of the frame \\(limit 20 %\\)"):
+        flood_fill_mask(image, (10, 10), max_area_fraction=0.2, frame_area_px=100 * 100)
+
+
 def test_too_small_seed_on_contour_and_outside_frame_are_reported():
     with pytest.raises(MaskError, match="has only"):
         flood_fill_mask(_ring(radius=2), (50, 40), min_area_px=50)

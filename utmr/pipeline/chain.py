@@ -6,6 +6,8 @@
 Data flow::
 
     input -> slicing -> filter -> edges -> morphology -> mask (flood fill from the seed)
+    (filter .. mask only in a search window around the previous frame's fill when
+    ``mask.window_px`` says so, see :mod:`.search_window`)
     (the fill grown into the bright rim is the vessel the wall distances and tip angle use;
     candidates are searched in and near the fill itself)
     mask.apply_to image (input | sliced | filtered) + mask -> masked -> second_pass (its
@@ -51,7 +53,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
-from utmr.pipeline import dog, grouping, markers, motion, risk, subpixel, tip_angle, tracking, walls, wire
+from utmr.pipeline import (dog, grouping, markers, motion, risk, search_window, subpixel, tip_angle, tracking, walls,
+                           wire)
 from utmr.pipeline.edges import canny_edges
 from utmr.pipeline.fft_filter import fft_gaussian_lowpass, filter_spectrum, lowpass_in_box
 from utmr.pipeline.morphology import apply_morphology
@@ -83,7 +86,9 @@ class _MaskOut:
     """The mask stage's output: ``mask`` the fill (where candidates are searched, and what the
     ``masked`` image keeps), ``lumen`` the fill grown into the bright rim along the wall (the
     vessel the wall distances and the tip angle measure; ``mask`` itself without growth),
-    ``bbox`` the fill's bounding box."""
+    ``bbox`` the fill's bounding box, ``window`` the search window stages 2-5 ran in (None: the
+    whole frame), ``front`` the filter's, edges' and morphology's outputs on the whole frame
+    when the fill in the window was not trusted and they ran again (else None)."""
 
     masked: np.ndarray
     mask: np.ndarray | None
@@ -91,6 +96,8 @@ class _MaskOut:
     seed_source: str | None
     bbox: tuple[int, int, int, int] | None
     lumen: np.ndarray | None = None
+    window: tuple[int, int, int, int] | None = None
+    front: tuple[_Out, _Out, _Out] | None = None
 
 
 @dataclass(frozen=True)
@@ -188,12 +195,13 @@ class Chain:
                 self._outputs[name] = (key, out)
             return out
 
+        window = self._window(p, previous, seed_arg, image.shape)
         step("slicing", ("input",), None, lambda: self._slicing(p, image))
-        step("filter", ("slicing",), None, lambda: self._filter(p, outs["slicing"].value))
-        step("edges", ("filter",), None, lambda: self._edges(p, outs["filter"].value[0]))
-        step("morphology", ("edges",), None, lambda: self._morphology(p, outs["edges"].value))
-        step("mask", ("input", "slicing", "filter", "morphology"), (seed_arg, p.enabled("edges")),
-             lambda: self._mask(p, outs, seed_arg))
+        step("filter", ("slicing",), window, lambda: self._filter(p, outs["slicing"].value, window))
+        step("edges", ("filter",), window, lambda: self._edges(p, outs["filter"].value[0], window))
+        step("morphology", ("edges",), window, lambda: self._morphology(p, outs["edges"].value, window))
+        step("mask", ("input", "slicing", "filter", "morphology"), (seed_arg, p.enabled("edges"), window),
+             lambda: self._mask(p, outs, seed_arg, window))
         step("second_pass", ("mask",), None, lambda: self._second_pass(p, outs["mask"].value))
         template_state = self._template_state(p) if p.enabled("templates") else None
         step("templates", ("second_pass", "mask"), template_state,
@@ -231,53 +239,119 @@ class Chain:
                                boost=s["boost"], equalize=s["equalize"]))
 
     @staticmethod
-    def _filter(p: Params, image: np.ndarray) -> _Out:
+    def _window(p: Params, previous: tracking.Track | None, seed_arg, shape) -> tuple[int, int, int, int] | None:
+        """The search window for stages 2-5 (:mod:`.search_window`): the union of the latest
+        frames' fills (``previous.vessel_boxes``) grown by ``mask.window_px``, when that is on,
+        the mask stage has a seed that is not automatic and lies in the window, and the window
+        is not the whole frame; else None."""
+        s = p["mask"]
+        seed = seed_arg if seed_arg is not None else s["seed"]
+        if s["window_px"] <= 0 or not p.enabled("mask") or seed is None or previous is None or not previous.vessel_boxes:
+            return None
+        window = search_window.window_box(search_window.union(previous.vessel_boxes), s["window_px"], shape)
+        return window if window is not None and search_window.contains_point(window, seed) else None
+
+    @staticmethod
+    def _in_window(image: np.ndarray, window, fn: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``fn`` of ``image``, or with a ``window`` ``fn`` of that part of it, 0 elsewhere."""
+        if window is None:
+            return fn(image)
+        x0, y0, x1, y1 = window
+        out = np.zeros(image.shape, np.uint8)
+        out[y0:y1, x0:x1] = fn(image[y0:y1, x0:x1])
+        return out
+
+    @staticmethod
+    def _filter(p: Params, image: np.ndarray, window=None) -> _Out:
         if not p.enabled("filter"):
             return _Out((image, None), OFF)
         s = p["filter"]
-        out = fft_gaussian_lowpass(image, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
+        out = Chain._in_window(image, window, lambda part: fft_gaussian_lowpass(
+            part, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"]))
         response = filter_spectrum(image.shape, sigma_x=s["sigma_x"], sigma_y=s["sigma_y"], gain=s["gain"])
         return _Out((out, response))
 
     @staticmethod
-    def _edges(p: Params, image: np.ndarray) -> _Out:
+    def _edges(p: Params, image: np.ndarray, window=None) -> _Out:
         if not p.enabled("edges"):
             return _Out(image, OFF)
         s = p["edges"]
-        return _Out(canny_edges(image, low_threshold=s["low_threshold"], high_threshold=s["high_threshold"],
-                                aperture=s["aperture"], l2_gradient=s["l2_gradient"]))
+        return _Out(Chain._in_window(image, window, lambda part: canny_edges(
+            part, low_threshold=s["low_threshold"], high_threshold=s["high_threshold"], aperture=s["aperture"],
+            l2_gradient=s["l2_gradient"])))
 
     @staticmethod
-    def _morphology(p: Params, image: np.ndarray) -> _Out:
+    def _morphology(p: Params, image: np.ndarray, window=None) -> _Out:
         if not p.enabled("morphology"):
             return _Out(image, OFF)
-        return _Out(apply_morphology(image, p["morphology"]["ops"]))
+        return _Out(Chain._in_window(image, window, lambda part: apply_morphology(part, p["morphology"]["ops"])))
 
     @staticmethod
-    def _mask(p: Params, outs: dict[str, _Out], seed_arg) -> _Out:
+    def _window_reach(p: Params) -> int:
+        """How far inside the search window's sides a fill must stay to be trusted (px)."""
+        f, m = p["filter"], p["mask"]
+        reach = search_window.front_reach_px(
+            sigma_px=max(f["sigma_x"], f["sigma_y"]) if p.enabled("filter") else None,
+            aperture=p["edges"]["aperture"] if p.enabled("edges") else None,
+            ops=p["morphology"]["ops"] if p.enabled("morphology") else ())
+        return reach + m["close_px"] + m["grow_px"] + m["bright_grow_px"]
+
+    @staticmethod
+    def _mask(p: Params, outs: dict[str, _Out], seed_arg, window=None) -> _Out:
         s = p["mask"]
         target = {"input": outs["input"].value, "sliced": outs["slicing"].value,
                   "filtered": outs["filter"].value[0]}[s["apply_to"]]
         if not p.enabled("mask"):
             return _Out(_MaskOut(target, None, None, None, None), OFF)
-        contour = outs["morphology"].value
-        edge_map = p.enabled("edges")
         seed, source = seed_arg, "argument"
         if seed is None and s["seed"] is not None:
             seed, source = s["seed"], "preset"
+        filtered, contour, front = outs["filter"].value[0], outs["morphology"].value, None
+        mask = None
+        if window is not None:
+            try:
+                mask = Chain._fill(p, contour, seed, window)
+            except ValueError:
+                mask = None
+            if mask is None or not search_window.holds(markers.mask_bbox(mask), window, mask.shape,
+                                                       Chain._window_reach(p)):
+                mask, window = None, None
+                filter_out = Chain._filter(p, outs["slicing"].value)
+                edges_out = Chain._edges(p, filter_out.value[0])
+                front = (filter_out, edges_out, Chain._morphology(p, edges_out.value))
+                filtered, contour = filter_out.value[0], front[2].value
+                if s["apply_to"] == "filtered":
+                    target = filtered
         try:
             if seed is None:
-                seed, source = auto_seed(outs["filter"].value[0], contour if edge_map else None,
+                seed, source = auto_seed(filtered, contour if p.enabled("edges") else None,
                                          threshold=s["auto_threshold"]), "auto"
-            mask = flood_fill_mask(contour, seed, edge_map=edge_map, tolerance=s["tolerance"],
-                                   connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
-                                   min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"],
-                                   grow_px=s["grow_px"], close_max_area_px=s["close_max_area_px"])
-            lumen = grow_into_bright(mask, outs["filter"].value[0], steps=s["bright_grow_px"], level=s["bright_level"])
+            if mask is None:
+                mask = Chain._fill(p, contour, seed, None)
+            lumen = grow_into_bright(mask, filtered, steps=s["bright_grow_px"], level=s["bright_level"])
         except ValueError as error:
-            return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None), str(error))
+            return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None, None, window, front),
+                        str(error))
         masked = apply_mask(target, mask, outside=s["outside"])
-        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask), lumen))
+        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask), lumen, window, front))
+
+    @staticmethod
+    def _fill(p: Params, contour: np.ndarray, seed, window) -> np.ndarray:
+        """The flood fill of ``contour`` from ``seed``, with a ``window`` only in it (a
+        frame-sized mask either way); raises ValueError (:class:`MaskError`) as the fill does."""
+        s = p["mask"]
+        x0, y0, x1, y1 = (0, 0, contour.shape[1], contour.shape[0]) if window is None else window
+        part = flood_fill_mask(contour[y0:y1, x0:x1], (float(seed[0]) - x0, float(seed[1]) - y0),
+                               edge_map=p.enabled("edges"), tolerance=s["tolerance"],
+                               connectivity=s["connectivity"], close_px=s["close_px"], holes=s["fill_holes"],
+                               min_area_px=s["min_area_px"], max_area_fraction=s["max_area_fraction"],
+                               grow_px=s["grow_px"], close_max_area_px=s["close_max_area_px"],
+                               frame_area_px=contour.size)
+        if window is None:
+            return part
+        mask = np.zeros(contour.shape, bool)
+        mask[y0:y1, x0:x1] = part
+        return mask
 
     @staticmethod
     def _second_pass(p: Params, m: _MaskOut) -> _Out:
@@ -567,7 +641,8 @@ class Chain:
                 timings: dict[str, float], cached: set[str], previous: tracking.Track | None,
                 image_key) -> FrameResult:
         m: _MaskOut = outs["mask"].value
-        filtered, response = outs["filter"].value
+        front = (outs["filter"], outs["edges"], outs["morphology"]) if m.front is None else m.front
+        filtered, response = front[0].value
         fitted: wire.Wire | None = outs["wire"].value.fitted
         selected: np.ndarray = outs["wire"].value.selected
         wall_out: _WallsOut | None = outs["walls"].value
@@ -601,8 +676,8 @@ class Chain:
             "sliced": lambda: outs["slicing"].value,
             "spectrum": lambda: spectrum_image(filtered),
             "filtered": lambda: filtered,
-            "edges": lambda: outs["edges"].value,
-            "morphology": lambda: outs["morphology"].value,
+            "edges": lambda: front[1].value,
+            "morphology": lambda: front[2].value,
             "mask": lambda: None if m.lumen is None else m.lumen.view(np.uint8) * np.uint8(255),
             "masked": lambda: m.masked,
             "second_pass": lambda: outs["second_pass"].value,
@@ -616,7 +691,7 @@ class Chain:
         on_wire[selected] = True
         return FrameResult(
             frame_index=frame_index, params=p, spacing_mm=spacing, images=images,
-            seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.lumen, bbox=m.bbox,
+            seed_xy=m.seed_xy, seed_source=m.seed_source, mask=m.lumen, bbox=m.bbox, window=m.window,
             template_candidates=template_c, blob_candidates=blob_c, markers=found, wire_markers=selected,
             wire=fitted,
             walls=None if wall_out is None else wall_out.walls,
@@ -624,21 +699,24 @@ class Chain:
             tip_angle=angle, risk_rgb=colors, filter_response=response,
             timings_ms=timings, reasons=reasons, cached=frozenset(cached), recovered=tracked.coast > 0,
             track=Chain._track(p, image, frame_index, found.subset(on_wire), tracked.age[on_wire],
-                               tracked.coast[on_wire], tracked.still_xy, previous, image_key),
+                               tracked.coast[on_wire], tracked.still_xy, previous, image_key, m.bbox),
         )
 
     @staticmethod
     def _track(p: Params, image: np.ndarray, frame_index, found: grouping.Markers, age: np.ndarray,
                coast: np.ndarray, still_xy: np.ndarray, previous: tracking.Track | None,
-               image_key) -> tracking.Track:
-        """What the next frame takes as ``previous``; with the motion stage on, the latest
+               image_key, vessel_box) -> tracking.Track:
+        """What the next frame takes as ``previous``: with the previous frames' fill boxes and
+        this one's (``vessel_box``, None without a fill); with the motion stage on, the latest
         ``motion.frames`` input frames up to this one (``image_key``, the frame's checksum when
         the chain caches, is its identity)."""
+        boxes = () if previous is None else previous.vessel_boxes
         if not p.enabled("motion"):
-            return tracking.Track(frame_index, found, age, coast, still_xy)
+            track = tracking.Track(frame_index, found, age, coast, still_xy, vessel_boxes=boxes)
+            return track.with_vessel_box(vessel_box)
         recent, ids = ((), ()) if previous is None else (previous.recent, previous.recent_ids)
-        track = tracking.Track(frame_index, found, age, coast, still_xy, recent, ids)
-        return track.with_frame(image, p["motion"]["frames"], image_key)
+        track = tracking.Track(frame_index, found, age, coast, still_xy, recent, ids, boxes)
+        return track.with_frame(image, p["motion"]["frames"], image_key).with_vessel_box(vessel_box)
 
 
 def main_chain(xy: np.ndarray, score: np.ndarray, *, max_gap_px: float) -> np.ndarray:

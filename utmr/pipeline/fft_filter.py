@@ -84,10 +84,11 @@ def log_magnitude_spectrum(image: np.ndarray) -> np.ndarray:
     return np.fft.fftshift(np.log1p(np.abs(np.fft.fft2(np.asarray(image, dtype=np.float64)))))
 
 
-def _grown(lo: int, hi: int, size: int) -> tuple[int, int]:
-    """``lo .. hi`` grown to an efficient DFT length (few distinct lengths, so the cached
-    responses are reused from frame to frame), or the whole ``0 .. size`` if it reaches a
-    border (so the wrap-around is the whole frame's)."""
+def efficient_span(lo: int, hi: int, size: int) -> tuple[int, int]:
+    """``lo .. hi`` (px, end excluded) grown to an efficient DFT length
+    (``cv2.getOptimalDFTSize``: few distinct lengths, so the cached responses are reused from
+    frame to frame), or the whole ``0 .. size`` if it reaches a border (so the wrap-around is
+    the whole frame's)."""
     if lo <= 0 or hi >= size:
         return 0, size
     length = cv2.getOptimalDFTSize(hi - lo)
@@ -106,8 +107,8 @@ def lowpass_in_box(image: np.ndarray, box: tuple[int, int, int, int], *, sigma_x
     transformed. Equal to filtering the whole frame to within one gray level."""
     rows, cols = image.shape
     mx, my = int(np.ceil(4.0 * sigma_x)) + 1, int(np.ceil(4.0 * sigma_y)) + 1
-    x0, x1 = _grown(box[0] - mx, box[2] + mx, cols)
-    y0, y1 = _grown(box[1] - my, box[3] + my, rows)
+    x0, x1 = efficient_span(box[0] - mx, box[2] + mx, cols)
+    y0, y1 = efficient_span(box[1] - my, box[3] + my, rows)
     if x0 == 0 and y0 == 0 and x1 == cols and y1 == rows:
         return fft_gaussian_lowpass(image, sigma_x=sigma_x, sigma_y=sigma_y, gain=gain)
     constant = image[0, 0] if y0 > 0 or x0 > 0 else image[-1, -1]

@@ -25,8 +25,11 @@ TRACKING_PRIOR_FRAMES = 2
 def prior_frames(params: Params) -> int:
     """How many frames before a frame to run to build its prior: the motion stage's ``frames``
     when it is on (at least :data:`TRACKING_PRIOR_FRAMES` with the tracking stage), else
-    :data:`TRACKING_PRIOR_FRAMES` for the tracking stage, else 0."""
+    :data:`TRACKING_PRIOR_FRAMES` for the tracking stage, else 1 for the mask stage's search
+    window (``mask.window_px``), else 0."""
     frames = TRACKING_PRIOR_FRAMES if params.enabled("tracking") else 0
+    if params.enabled("mask") and params["mask"]["window_px"] > 0:
+        frames = max(frames, 1)
     if params.enabled("motion"):
         frames = max(frames, int(params["motion"]["frames"]))
     return frames

@@ -145,7 +145,9 @@ class FrameResult:
     (``"argument"``, ``"preset"`` or ``"auto"``); ``mask`` the vessel mask (bool; the fill grown
     into the bright rim along the wall when ``mask.bright_grow_px`` says so) or ``None``;
     ``bbox`` the fill's bounding box ``(x0, y0, x1, y1)`` (end excluded), inside which
-    candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``.
+    candidates are searched (templates: grown by ``templates.roi_margin_px``), or ``None``;
+    ``window`` the search window ``(x0, y0, x1, y1)`` the filter, edges, morphology and fill ran
+    in (``mask.window_px``; their images are 0 outside it), ``None`` for the whole frame.
     ``template_candidates`` and ``blob_candidates`` (with the DoG and motion stages' candidates;
     their ``source`` tells them apart) are both kept; ``candidates`` is the two together. ``markers`` are all grouped markers (after the tracking stage: with those recovered
     from the previous frame, flagged in ``recovered``, and without those on static voids);
@@ -182,6 +184,7 @@ class FrameResult:
     total_ms: float = 0.0
     recovered: np.ndarray | None = None
     track: Track | None = None
+    window: tuple[int, int, int, int] | None = None
 
     @functools.cached_property
     def candidates(self) -> Candidates:

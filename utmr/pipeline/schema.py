@@ -386,6 +386,11 @@ SCHEMA: tuple[Stage, ...] = (
                _p("bright_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
                  help="Bright means at least this fraction of the lumen's median gray level "
                  "in the filtered image (its input when the filter is off)."),
+               _p("window_px", "int", 0, 0, 160, 4, unit="px", required=False,
+                 help="Search window: with the previous frame's fill known, the filter, edges, "
+                 "morphology and fill run only in its bounding box grown by this many px (on the "
+                 "whole frame again when the new fill comes too near the window's edge); 0 = the "
+                 "whole frame every time. Not with an automatic seed."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",

@@ -31,6 +31,7 @@ from utmr.pipeline.grouping import Markers
 MIN_MOVING_PAIRS = 2  # markers that must be seen moving (and at least half of those paired) before
 # a mark staying put counts as static: a tip flexing while the shaft holds still is not the wire moving
 MAX_SIGHTINGS = 200  # the newest sightings of spots staying put that a track keeps
+VESSEL_BOXES = 8  # the latest vessel fills a track keeps the boxes of (their union is the search window's core)
 _FRAME_NUMBERS = itertools.count()  # a number of its own for each frame a track keeps
 
 
@@ -43,7 +44,9 @@ class Track:
     so far of spots that stayed put while the wire moved (``still_xy`` (s, 2) [x, y] px), and
     the latest input frames up to this one, oldest first, for the motion stage (``recent``,
     read-only uint8 arrays, each with an identity in ``recent_ids``: equal identities, equal
-    frames)."""
+    frames), and the bounding boxes ``(x0, y0, x1, y1)`` (px, ends excluded) of the vessel
+    fills of the latest frames up to this one with a fill (``vessel_boxes``, oldest first, at
+    most :data:`VESSEL_BOXES`) for the next frame's search window."""
 
     frame_index: int | None
     markers: Markers
@@ -52,6 +55,14 @@ class Track:
     still_xy: np.ndarray
     recent: tuple[np.ndarray, ...] = field(default=(), repr=False)
     recent_ids: tuple = ()
+    vessel_boxes: tuple[tuple[int, int, int, int], ...] = ()
+
+    def with_vessel_box(self, box: tuple[int, int, int, int] | None) -> "Track":
+        """This track with ``box`` (a fill's bounding box; None: no fill) appended to its
+        ``vessel_boxes``, of which the latest :data:`VESSEL_BOXES` stay."""
+        if box is None:
+            return self
+        return replace(self, vessel_boxes=(self.vessel_boxes + (tuple(box),))[-VESSEL_BOXES:])
 
     @property
     def key(self) -> tuple:

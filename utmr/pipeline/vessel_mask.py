@@ -154,7 +154,8 @@ def _ellipse_pass(box: np.ndarray, rows, *, dilate: bool) -> np.ndarray:
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,
                     connectivity: int = 4, close_px: int = 0, holes: bool = True, min_area_px: int = 1,
-                    max_area_fraction: float = 1.0, grow_px: int = 0, close_max_area_px: int = 0) -> np.ndarray:
+                    max_area_fraction: float = 1.0, grow_px: int = 0, close_max_area_px: int = 0,
+                    frame_area_px: int | None = None) -> np.ndarray:
     """The vessel mask (2-D bool) grown from ``seed_xy`` in a uint8 ``image``.
 
     ``edge_map``: ``image`` is a contour map (nonzero = contour) and the zero pixels connected
@@ -165,9 +166,10 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     8-connected parts), so a notch is taken in but not a wide concavity of the lumen such as the
     bifurcation's apex; ``holes`` then fills holes in the result; ``grow_px`` > 0 then dilates it with a disc of
     radius ``grow_px`` px (takes in the dark rim along the wall and the voids touching it; the
-    area checks see the grown mask). Raises :class:`MaskError` (see the module
-    docstring). The closing and the hole filling work on the fill's bounding box (grown by the
-    kernel size): nothing outside it can change.
+    area checks see the grown mask; ``frame_area_px``, the frame's area when ``image`` is a window
+    cut from it, is what ``max_area_fraction`` is a fraction of, default the image's). Raises
+    :class:`MaskError` (see the module docstring). The closing and the hole filling work on the
+    fill's bounding box (grown by the kernel size): nothing outside it can change.
     """
     if image.dtype != np.uint8 or image.ndim != 2:
         raise ValueError(f"flood_fill_mask needs a 2-D uint8 image, got {image.dtype} {image.shape}")
@@ -200,7 +202,7 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
     if area < min_area_px:
         raise MaskError(f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) has only {area} px "
                         f"(minimum {min_area_px} px)")
-    fraction = area / float(rows * cols)
+    fraction = area / float(rows * cols if frame_area_px is None else frame_area_px)
     if fraction > max_area_fraction:
         raise MaskError(
             f"the fill from seed ({seed_xy[0]:g}, {seed_xy[1]:g}) floods {100 * fraction:.0f} % of "
