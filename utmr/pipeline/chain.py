@@ -710,13 +710,12 @@ class Chain:
         this one's (``vessel_box``, None without a fill); with the motion stage on, the latest
         ``motion.frames`` input frames up to this one (``image_key``, the frame's checksum when
         the chain caches, is its identity)."""
-        boxes = () if previous is None else previous.vessel_boxes
+        boxes = tracking.latest_boxes(() if previous is None else previous.vessel_boxes, vessel_box)
         if not p.enabled("motion"):
-            track = tracking.Track(frame_index, found, age, coast, still_xy, vessel_boxes=boxes)
-            return track.with_vessel_box(vessel_box)
+            return tracking.Track(frame_index, found, age, coast, still_xy, vessel_boxes=boxes)
         recent, ids = ((), ()) if previous is None else (previous.recent, previous.recent_ids)
         track = tracking.Track(frame_index, found, age, coast, still_xy, recent, ids, boxes)
-        return track.with_frame(image, p["motion"]["frames"], image_key).with_vessel_box(vessel_box)
+        return track.with_frame(image, p["motion"]["frames"], image_key)
 
 
 def main_chain(xy: np.ndarray, score: np.ndarray, *, max_gap_px: float) -> np.ndarray:

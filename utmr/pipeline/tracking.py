@@ -57,13 +57,6 @@ class Track:
     recent_ids: tuple = ()
     vessel_boxes: tuple[tuple[int, int, int, int], ...] = ()
 
-    def with_vessel_box(self, box: tuple[int, int, int, int] | None) -> "Track":
-        """This track with ``box`` (a fill's bounding box; None: no fill) appended to its
-        ``vessel_boxes``, of which the latest :data:`VESSEL_BOXES` stay."""
-        if box is None:
-            return self
-        return replace(self, vessel_boxes=(self.vessel_boxes + (tuple(box),))[-VESSEL_BOXES:])
-
     @property
     def key(self) -> tuple:
         """A value that changes whenever what the next frame's tracking stage reads from this
@@ -82,6 +75,12 @@ class Track:
         frame_id = ("frame", next(_FRAME_NUMBERS)) if frame_id is None else frame_id
         return replace(self, recent=(self.recent + (frame,))[start:],
                        recent_ids=(self.recent_ids + (frame_id,))[start:])
+
+
+def latest_boxes(boxes: tuple, box: tuple[int, int, int, int] | None) -> tuple:
+    """``boxes`` (a track's ``vessel_boxes``) with ``box`` (a fill's bounding box; None: no
+    fill) appended, of which the latest :data:`VESSEL_BOXES` stay."""
+    return boxes if box is None else (boxes + (tuple(box),))[-VESSEL_BOXES:]
 
 
 @dataclass(frozen=True)
