@@ -62,6 +62,9 @@ the depth test)."""
 NOISE_SAMPLES = 2000
 """The noise is measured on about this many evenly spaced pixels at most."""
 
+_INSET_KERNEL = np.ones((2 * NOISE_INSET_PX + 1,) * 2, np.uint8)
+"""The square (side ``2 * NOISE_INSET_PX + 1`` px) that shrinks the lumen to its interior."""
+
 
 def detect_dog(
     image: np.ndarray,
@@ -230,8 +233,7 @@ def _interior(lumen: np.ndarray | None) -> np.ndarray | None:
     """The lumen shrunk by :data:`NOISE_INSET_PX` (None: too small, or no lumen given)."""
     if lumen is None:
         return None
-    side = 2 * NOISE_INSET_PX + 1
-    inside = cv2.erode(lumen.view(np.uint8), np.ones((side, side), np.uint8)).view(bool)
+    inside = cv2.erode(lumen.view(np.uint8), _INSET_KERNEL).view(bool)
     return inside if np.count_nonzero(inside) >= MIN_NOISE_PIXELS else None
 
 
@@ -253,13 +255,18 @@ def robust_centre_and_spread(values: np.ndarray, where: np.ndarray | None, *, fl
 
 
 def _median(v: np.ndarray):
-    """``np.median`` of a 1-D array of finite values (the same number, in ``v``'s type), from a
-    partition around the middle only (without ``np.median``'s NaN check)."""
+    """``np.median`` of a 1-D float32 or float64 array of finite values (the same number, in
+    ``v``'s type, up to the sign of a zero; NaN if empty), from a partition around the middle
+    only (without ``np.median``'s NaN check). The partition is asked for two positions, which
+    numpy does faster than for one."""
     half = v.size // 2
     if v.size % 2:
-        return np.partition(v, half)[half]
-    middle = np.partition(v, (half - 1, half))[half - 1:half + 1]
-    return np.mean(middle)
+        return np.partition(v, (half, half))[half]
+    if v.size == 0:
+        return np.mean(v)
+    low, high = np.partition(v, (half - 1, half))[half - 1:half + 1]
+    # the mean of the two as np.mean takes it (its sum starts at +0)
+    return (low + high + 0.0) / 2
 
 
 def _grown_lumen(mask: np.ndarray, image: np.ndarray, window: tuple[slice, slice], steps: int,
@@ -275,7 +282,7 @@ def _grown_lumen(mask: np.ndarray, image: np.ndarray, window: tuple[slice, slice
     rows, cols = mask.shape
     y0, y1, x0, x1 = window[0].start, window[0].stop, window[1].start, window[1].stop
     x, y, w, h = cv2.boundingRect(part.view(np.uint8))
-    inside = (w > 0 and np.count_nonzero(part) == np.count_nonzero(mask)
+    inside = (w > 0 and np.count_nonzero(part) == cv2.countNonZero(mask.view(np.uint8))
               and (x >= steps or x0 == 0) and (y >= steps or y0 == 0)
               and (x + w + steps <= x1 - x0 or x1 == cols) and (y + h + steps <= y1 - y0 or y1 == rows))
     if inside:
@@ -290,13 +297,20 @@ def _lumen_level_at(image: np.ndarray, lumen: np.ndarray, ys: np.ndarray, xs: np
     replicated); infinite where the lumen holds less than :data:`MIN_LUMEN_WEIGHT` of the
     window's weight."""
     dy, dx, g = _gaussian_window(float(sigma_px))
-    h, w = image.shape
-    rows = np.clip(ys[:, None] + dy, 0, h - 1)
-    cols = np.clip(xs[:, None] + dx, 0, w - 1)
-    weight = lumen[rows, cols] * g
+    flat = _clamped_indices(image.shape, ys, xs, dy, dx)
+    weight = lumen.ravel()[flat] * g
     total = weight.sum(axis=1)
-    return np.where(total >= MIN_LUMEN_WEIGHT, (image[rows, cols] * weight).sum(axis=1) / np.maximum(total, 1e-12),
+    return np.where(total >= MIN_LUMEN_WEIGHT, (image.ravel()[flat] * weight).sum(axis=1) / np.maximum(total, 1e-12),
                     np.inf)
+
+
+def _clamped_indices(shape, ys: np.ndarray, xs: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    """Flat (row-major) indices (n, pixels) into an array of ``shape`` of the pixels (ys + dy,
+    xs + dx) (offsets in px per pixel of a window), clamped to the array (edge pixels
+    replicated)."""
+    h, w = shape
+    return (np.minimum(np.maximum(ys[:, None] + dy, 0), h - 1) * w
+            + np.minimum(np.maximum(xs[:, None] + dx, 0), w - 1))
 
 
 @functools.lru_cache(maxsize=8)
@@ -327,8 +341,7 @@ def _void_diameter_at(image: np.ndarray, level: np.ndarray, ys: np.ndarray, xs: 
     the pixels within :data:`VOID_REACH_PX` px darker than halfway between the surroundings'
     ``level`` (the large blur) and the darkest pixel within 1.5 px; at least 1 px."""
     dy, dx, reach, core = _void_window()
-    h, w = image.shape
-    values = image[np.clip(ys[:, None] + dy, 0, h - 1), np.clip(xs[:, None] + dx, 0, w - 1)]
+    values = image.ravel()[_clamped_indices(image.shape, ys, xs, dy, dx)]
     darkest = np.where(core, values, np.inf).min(axis=1)
     half = 0.5 * (level[ys, xs] + darkest)
     area = ((values < half[:, None]) & reach).sum(axis=1)

@@ -243,24 +243,32 @@ def grow_into_bright(mask: np.ndarray, image: np.ndarray, *, steps: int, level: 
     ``image`` (same shape, any numeric type) at least ``level`` (0..1) times the median gray
     level inside the mask:
     the partial-volume rim along the wall, which a fill stopped by the edge pixels leaves out,
-    without the dark wall beyond. Returns a new bool array (``mask`` itself if ``steps`` < 1)."""
+    without the dark wall beyond. Returns a new bool array (``mask`` itself if ``steps`` < 1).
+    Each step is the 4-neighbour dilation kept to the bright pixels and the mask (which the
+    growth always holds); a uint8 image is thresholded at the least whole gray level that
+    reaches ``level`` times the median (the same pixels)."""
     if not 0.0 <= level <= 1.0:
         raise ValueError(f"grow level must lie in 0..1, got {level}")
     m = np.asarray(mask, bool)
     img = np.asarray(image)
     if img.shape != m.shape:
         raise ValueError(f"image shape {img.shape} differs from mask shape {m.shape}")
-    if steps < 1 or not m.any():
+    if steps < 1:
         return m
     x, y, w, h = cv2.boundingRect(m.view(np.uint8))
+    if w == 0:
+        return m
     x0, y0, x1, y1 = _grown_box((x, y, w, h), int(steps), m.shape)
     box = m[y0:y1, x0:x1].view(np.uint8)
-    inside = m[y:y + h, x:x + w]
-    median = _median(img[y:y + h, x:x + w], inside.view(np.uint8)) if img.dtype == np.uint8 else float(np.median(img[m]))
-    bright = (img[y0:y1, x0:x1] >= level * median).view(np.uint8)
+    if img.dtype == np.uint8:
+        least = level * _median(img[y:y + h, x:x + w], m[y:y + h, x:x + w].view(np.uint8))
+        bright = cv2.threshold(img[y0:y1, x0:x1], float(np.ceil(least)) - 1.0, 1, cv2.THRESH_BINARY)[1]
+    else:
+        bright = (img[y0:y1, x0:x1] >= level * float(np.median(img[m]))).view(np.uint8)
+    allowed = cv2.bitwise_or(bright, box)
     grown = box
     for _ in range(int(steps)):
-        grown = cv2.dilate(grown, _CROSS) & bright | grown
+        grown = cv2.bitwise_and(cv2.dilate(grown, _CROSS), allowed)
     out = m.copy()
     out[y0:y1, x0:x1] = grown.view(bool)
     return out
@@ -270,14 +278,16 @@ OUTSIDE_FILLS = ("zero", "mean", "edge")
 
 
 def _median(image: np.ndarray, where: np.ndarray) -> int:
-    """The median gray level of a uint8 ``image`` where ``where`` is nonzero (the mean of the
-    two middle values, rounded down, for an even count; 0 if nowhere), from its histogram."""
-    cumulative = np.bincount(image[where != 0], minlength=256).cumsum()
+    """The median gray level of a uint8 ``image`` where the uint8 ``where`` is nonzero (the mean
+    of the two middle values, rounded down, for an even count; 0 if nowhere), from its
+    histogram (``cv2.calcHist``, counted up in float64: exact)."""
+    cumulative = np.add.accumulate(cv2.calcHist([image], [0], where, [256], [0, 256]).ravel(), dtype=np.float64)
     n = int(cumulative[-1])
     if n == 0:
         return 0
-    low, high = np.searchsorted(cumulative, [(n - 1) // 2, n // 2], side="right")
-    return (int(low) + int(high)) // 2
+    low = int(cumulative.searchsorted((n - 1) // 2, side="right"))
+    high = low if n % 2 else int(cumulative.searchsorted(n // 2, side="right"))
+    return (low + high) // 2
 
 
 def apply_mask(image: np.ndarray, mask: np.ndarray, *, outside: str = "zero") -> np.ndarray:
