@@ -117,6 +117,49 @@ def test_several_templates_keep_their_index(discs):
         assert nearest(found.xy[found.source == index], centres)[0].max() <= 0.15
 
 
+def _textured_discs(seed):
+    """Discs of several sizes and depths in a noisy, blurred, uneven field (many windows that
+    correlate a little with a void), uint8."""
+    rng = np.random.default_rng(seed)
+    centres = np.column_stack([rng.uniform(8, 150, 14), rng.uniform(8, 70, 14)])
+    img = render_discs((80, 160), centres, rng.uniform(1.6, 3.2, 14), depths=rng.uniform(40, 170, 14),
+                       noise=6.0, seed=seed).astype(np.float32)
+    img += 25 * np.sin(np.arange(160) / 13.0)[None, :]
+    return np.clip(cv2.GaussianBlur(img, (0, 0), 0.8), 0, 255).astype(np.uint8), centres
+
+
+@pytest.mark.parametrize("seed, threshold", [(1, 0.9), (2, 0.8), (3, 0.6)])
+def test_screened_templates_give_what_each_template_gives_alone(seed, threshold):
+    img, centres = _textured_discs(seed)
+    templates = [cut_template(img, centres[i], 9) for i in range(4)]
+    together = match_templates(img, templates, threshold=threshold, roi=(5, 5, 150, 75))
+    assert len(together) >= 4
+    for index, template in enumerate(templates):
+        alone = match_templates(img, [template], threshold=threshold, roi=(5, 5, 150, 75))
+        mine = together.source == index
+        assert mine.sum() == len(alone)
+        np.testing.assert_allclose(together.xy[mine], alone.xy, atol=1e-4)
+        np.testing.assert_allclose(together.score[mine], alone.score, atol=1e-5)
+
+
+def test_screened_maps_are_exact_at_and_around_every_high_pixel():
+    from utmr.pipeline.markers import _ncc, _prepared, _screened
+
+    img, centres = _textured_discs(4)
+    group = [_prepared(cut_template(img, centres[i], 9)) for i in range(3)]
+    crop = img.astype(np.float32)
+    threshold = 0.7
+    screened = _screened(crop, group, threshold, {})
+    for template, got in zip(group, screened):
+        full = _ncc(crop, template, {})
+        high = (full >= threshold).view(np.uint8)
+        needed = cv2.dilate(high, np.ones((3, 3), np.uint8)).view(bool)
+        assert high.any() and np.isfinite(got[needed]).all()
+        known = np.isfinite(got)
+        assert np.abs(got[known] - full[known]).max() < 1e-5
+        assert (full[~known] < threshold).all() and known.mean() < 0.5
+
+
 def test_flat_or_even_templates_are_refused(discs):
     img, _ = discs
     with pytest.raises(ValueError, match="flat"):

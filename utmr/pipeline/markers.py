@@ -29,6 +29,9 @@ BLOB_SOURCE = -1
 
 _NMS_KERNEL = np.ones((3, 3), np.uint8)
 _DIRECT_MAX_AREA = 121
+SCREEN_SLACK = 1e-4
+"""Added to the screening bound of :func:`_screened` (far more than the float32 rounding of a
+correlation)."""
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,22 @@ def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarra
     return _ncc(np.asarray(image, np.float32), _prepared(np.asarray(template, np.float32)), {})
 
 
+def _window_stats(img: np.ndarray, shape: tuple[int, int], stats: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The variance of ``img`` (float32) in every full window of ``shape`` (rows, cols), floored
+    at 1e-6 of the largest, and where it was below that floor (flat windows); kept in ``stats``
+    per shape for further templates on the same ``img``."""
+    if shape not in stats:
+        th, tw = shape
+        rows, cols = img.shape[0] - th + 1, img.shape[1] - tw + 1
+        mean = cv2.boxFilter(img, cv2.CV_32F, (tw, th), borderType=cv2.BORDER_REPLICATE)
+        sq = cv2.sqrBoxFilter(img, cv2.CV_32F, (tw, th), borderType=cv2.BORDER_REPLICATE)
+        window = (slice(th // 2, th // 2 + rows), slice(tw // 2, tw // 2 + cols))
+        var = cv2.subtract(sq[window], cv2.multiply(mean[window], mean[window]))
+        floor = max(float(var.max()) * 1e-6, float(np.finfo(np.float32).tiny))
+        stats[shape] = (cv2.max(var, floor), var <= floor)
+    return stats[shape]
+
+
 def _ncc(img: np.ndarray, template: _Template, stats: dict) -> np.ndarray:
     """:func:`normalised_correlation` of a float32 ``img``; ``stats`` keeps the local window
     statistics per template size for further templates on the same ``img``."""
@@ -197,25 +216,103 @@ def _ncc(img: np.ndarray, template: _Template, stats: dict) -> np.ndarray:
     th, tw = t.shape
     if th * tw > _DIRECT_MAX_AREA:
         return cv2.matchTemplate(img, t, cv2.TM_CCOEFF_NORMED)
-    key = (th, tw)
-    rows, cols = img.shape[0] - th + 1, img.shape[1] - tw + 1
-    if key in stats:
-        var, flat = stats[key]
-    else:
-        ksize = (tw, th)
-        mean = cv2.boxFilter(img, cv2.CV_32F, ksize, borderType=cv2.BORDER_REPLICATE)
-        sq = cv2.sqrBoxFilter(img, cv2.CV_32F, ksize, borderType=cv2.BORDER_REPLICATE)
-        window = (slice(th // 2, th // 2 + rows), slice(tw // 2, tw // 2 + cols))
-        var = cv2.subtract(sq[window], cv2.multiply(mean[window], mean[window]))
-        floor = max(float(var.max()) * 1e-6, float(np.finfo(np.float32).tiny))
-        flat = var <= floor
-        var = cv2.max(var, floor)
-        stats[key] = (var, flat)
+    var, flat = _window_stats(img, (th, tw), stats)
+    rows, cols = var.shape
     corr = cv2.filter2D(img, cv2.CV_32F, template.tz, borderType=cv2.BORDER_REPLICATE)
     corr = corr[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
     r = cv2.divide(corr, cv2.sqrt(var * np.float32(template.scale)))
     r[flat] = 0.0
     return r
+
+
+@dataclass(frozen=True)
+class _Screen:
+    """Same-sized templates screened together (:func:`_screened`): ``u`` the mean of their
+    zero-mean pixels scaled to unit norm, ``spread`` the largest norm of one of those minus
+    ``u``, ``tz`` (pixels, k) their zero-mean pixels as columns, ``scale`` (k,) their
+    :attr:`_Template.scale`."""
+
+    u: np.ndarray
+    spread: float
+    tz: np.ndarray
+    scale: np.ndarray
+
+
+def _screen(group: list[_Template]) -> _Screen:
+    """:class:`_Screen` of ``group``, cached by the templates' pixels."""
+    return _screen_from(tuple(t.t.tobytes() for t in group), group[0].t.shape)
+
+
+@functools.lru_cache(maxsize=16)
+def _screen_from(data: tuple[bytes, ...], shape: tuple[int, int]) -> _Screen:
+    group = [_prepared_from(d, shape, np.dtype(np.float32).str) for d in data]
+    unit = np.stack([t.tz / np.sqrt(float((t.tz * t.tz).sum())) for t in group])
+    u = unit.mean(axis=0).astype(np.float32)
+    spread = max(float(np.sqrt(((a - u) ** 2).sum())) for a in unit)
+    tz = np.stack([t.tz.ravel() for t in group], axis=1)
+    scale = np.array([t.scale for t in group], np.float32)
+    for a in (u, tz, scale):
+        a.flags.writeable = False
+    return _Screen(u=u, spread=spread, tz=tz, scale=scale)
+
+
+def _screened(img: np.ndarray, group: list[_Template], threshold: float, stats: dict) -> list[np.ndarray]:
+    """:func:`_ncc` of each of the same-sized templates of ``group`` on ``img`` (float32),
+    computed only where a template of the group can reach ``threshold`` and next to the pixels
+    where one does (``-inf`` elsewhere): enough for the peaks at or above ``threshold`` and for
+    their neighbours.
+
+    With ``a`` a template's zero-mean pixels scaled to unit norm and ``u`` the group's mean of
+    them, a window's correlation is its dot product with ``u`` plus that with ``a - u``, over
+    its own norm; so it is at most the correlation with ``u`` (one ``cv2.filter2D``) plus the
+    norm of ``a - u`` (Cauchy-Schwarz). Where that bound reaches ``threshold``, the exact
+    correlations of the whole group come from the windows' pixels (one matrix product; equal to
+    :func:`_ncc`'s to float32 rounding)."""
+    screen = _screen(group)
+    th, tw = group[0].t.shape
+    var, flat = _window_stats(img, (th, tw), stats)
+    rows, cols = var.shape
+    along_u = cv2.filter2D(img, cv2.CV_32F, screen.u, borderType=cv2.BORDER_REPLICATE)
+    along_u = along_u[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
+    bound = cv2.divide(along_u, cv2.sqrt(var * np.float32(th * tw)))
+    reach = (bound >= np.float32(threshold - screen.spread - SCREEN_SLACK)).view(np.uint8)
+    maps = [np.full((rows, cols), -np.inf, np.float32) for _ in group]
+    xs, ys = _nonzero_xy(reach)
+    if not len(xs):
+        return maps
+    values = _exact(img, var, flat, screen, xs, ys, th, tw)
+    high = values.max(axis=1) >= threshold
+    if high.any():  # the neighbours of pixels at or above the threshold, for the peaks' parabolas
+        around = np.zeros_like(reach)
+        around[ys[high], xs[high]] = 1
+        more_x, more_y = _nonzero_xy(cv2.dilate(around, _NMS_KERNEL) & (1 - reach))
+        if len(more_x):
+            xs, ys = np.concatenate([xs, more_x]), np.concatenate([ys, more_y])
+            values = np.concatenate([values, _exact(img, var, flat, screen, more_x, more_y, th, tw)])
+    for k, r in enumerate(maps):
+        r[ys, xs] = values[:, k]
+    return maps
+
+
+def _nonzero_xy(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns and rows (intp) of the nonzero pixels of a 2-D uint8 ``image``."""
+    found = cv2.findNonZero(image)
+    if found is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    xs, ys = found.reshape(-1, 2).T.astype(np.intp)
+    return xs, ys
+
+
+def _exact(img: np.ndarray, var: np.ndarray, flat: np.ndarray, screen: _Screen, xs: np.ndarray, ys: np.ndarray,
+           th: int, tw: int) -> np.ndarray:
+    """(n, k) correlations of the screened templates with the ``th`` x ``tw`` windows of
+    ``img`` whose top-left corners are (xs, ys), as :func:`_ncc` gives them (0 on flat
+    windows)."""
+    offsets = (np.arange(th)[:, None] * img.shape[1] + np.arange(tw)[None, :]).ravel()
+    windows = np.take(img.ravel(), (ys * img.shape[1] + xs)[:, None] + offsets)
+    values = (windows @ screen.tz) / np.sqrt(var[ys, xs][:, None] * screen.scale[None, :])
+    values[flat[ys, xs]] = 0.0
+    return values
 
 
 def match_templates(
@@ -228,7 +325,8 @@ def match_templates(
     (end excluded) limits where template centres may lie (None: the whole image).
 
     Computes the TM_CCOEFF_NORMED correlation (:func:`normalised_correlation`) on the ROI
-    only (grown by half a template), keeps local maxima of the correlation (3 x 3
+    only (grown by half a template; for two or more templates of one size only where one can
+    reach ``threshold``, see :func:`_screened`), keeps local maxima of the correlation (3 x 3
     dilate-and-compare) and refines each with a parabola through its neighbours along x and
     along y. A candidate's position is the template's centre pixel at
     the refined peak, its score the correlation there, its size the diameter of the
@@ -241,25 +339,21 @@ def match_templates(
     if img.ndim != 2:
         raise ValueError(f"image must be 2-D, got shape {img.shape}")
     x0, y0, x1, y1 = _clip_roi(roi, img.shape)
-    found = []
-    stats: dict = {}
-    crops: dict = {}
+    prepared = []
     for index, template in enumerate(templates):
         t = np.asarray(template)
         if t.ndim != 2 or t.shape[0] % 2 == 0 or t.shape[1] % 2 == 0:
             raise ValueError(f"template {index}: sides must be odd, got shape {t.shape}")
-        prepared = _prepared(t)
-        if prepared.flat:
+        prepared.append(_prepared(t))
+        if prepared[-1].flat:
             raise ValueError(f"template {index} is flat (all pixels equal)")
-        hy, hx = t.shape[0] // 2, t.shape[1] // 2
-        cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
-        cx1, cy1 = min(x1 + hx, img.shape[1]), min(y1 + hy, img.shape[0])
-        if cx1 - cx0 < t.shape[1] or cy1 - cy0 < t.shape[0]:
+    maps = _correlation_maps(img, prepared, (x0, y0, x1, y1), float(threshold))
+    found = []
+    for index, template in enumerate(prepared):
+        if index not in maps:
             continue
-        crop = crops.get((hx, hy))
-        if crop is None:
-            crop = crops[(hx, hy)] = img[cy0:cy1, cx0:cx1].astype(np.float32)
-        r = _ncc(crop, prepared, stats)
+        r, cx0, cy0 = maps[index]
+        hy, hx = template.t.shape[0] // 2, template.t.shape[1] // 2
         high = r >= threshold
         if not high.any():
             continue
@@ -277,7 +371,7 @@ def match_templates(
                 xy=np.column_stack([px[inside], py[inside]]).astype(np.float64),
                 score=np.clip(r[ys, xs][inside].astype(np.float64), -1.0, 1.0),
                 source=np.full(n, index, int),
-                size_px=np.full(n, prepared.void_px),
+                size_px=np.full(n, template.void_px),
             )
         )
     if not found:
@@ -288,6 +382,33 @@ def match_templates(
         xy, _, _ = _refine(np.asarray(image), out.xy, 0.5 * out.size_px[:, None], m, 2)
         out = Candidates(xy=xy, score=out.score, source=out.source, size_px=out.size_px)
     return out
+
+
+def _correlation_maps(img: np.ndarray, templates: list[_Template], roi: tuple[int, int, int, int],
+                      threshold: float) -> dict[int, tuple[np.ndarray, int, int]]:
+    """Per template index: its correlation map over the ``roi`` of ``img`` grown by half the
+    template (:func:`_ncc`, or :func:`_screened` for two or more templates of one size up to
+    :data:`_DIRECT_MAX_AREA` px), with the top-left corner ``(cx0, cy0)`` of that crop; a
+    template for which the crop is too small has none."""
+    x0, y0, x1, y1 = roi
+    by_shape: dict[tuple[int, int], list[int]] = {}
+    for index, template in enumerate(templates):
+        by_shape.setdefault(template.t.shape, []).append(index)
+    maps = {}
+    for (th, tw), indices in by_shape.items():
+        hy, hx = th // 2, tw // 2
+        cx0, cy0 = max(x0 - hx, 0), max(y0 - hy, 0)
+        cx1, cy1 = min(x1 + hx, img.shape[1]), min(y1 + hy, img.shape[0])
+        if cx1 - cx0 < tw or cy1 - cy0 < th:
+            continue
+        crop = img[cy0:cy1, cx0:cx1].astype(np.float32)
+        stats: dict = {}
+        if len(indices) > 1 and th * tw <= _DIRECT_MAX_AREA:
+            group = _screened(crop, [templates[i] for i in indices], threshold, stats)
+        else:
+            group = [_ncc(crop, templates[i], stats) for i in indices]
+        maps.update({i: (r, cx0, cy0) for i, r in zip(indices, group)})
+    return maps
 
 
 def _refine(img: np.ndarray, xy: np.ndarray, radius: np.ndarray, mask: np.ndarray | None, iterations: int):
