@@ -119,6 +119,19 @@ def test_detections_on_a_confirmed_static_void_are_dropped():
     assert track_markers(image, _markers(STRONG), previous, lumen=lumen, static_confirm=0).dropped == 0
 
 
+def test_after_a_frame_without_markers_only_the_static_voids_apply():
+    image, lumen = _frame(STRONG, [80, 80, 80])
+    bubble = STRONG[1]
+    empty = _track(np.zeros((0, 2)), still=[bubble, bubble + [0.3, 0.0]])
+    out = track_markers(image, _markers(STRONG), empty, lumen=lumen)
+    assert out.dropped == 1 and len(out.markers) == 2 and len(out.static_xy) == 2
+    np.testing.assert_array_equal(out.age, [1, 1])
+    np.testing.assert_array_equal(out.coast, [0, 0])
+    np.testing.assert_array_equal(out.still_xy, empty.still_xy)
+    nothing = track_markers(image, _markers(np.zeros((0, 2))), empty, lumen=lumen)
+    assert len(nothing.markers) == 0 and nothing.dropped == 0
+
+
 def test_a_spot_staying_put_while_the_wire_moves_becomes_static():
     image, lumen = _frame(STRONG, [80, 80, 80])
     before = STRONG - [[2.0, 0.0], [2.0, 0.0], [0.0, 0.0]]  # the third stayed put, the others moved 2 px

@@ -195,6 +195,12 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
         return Tracked(markers, nothing + 1, nothing, 0, still, static_voids(still, reach_px=static_reach_px,
                                                                  confirm=static_confirm))
     before = previous.markers
+    if len(before) == 0:  # nothing to pair, follow or recover: only the static voids apply
+        static = static_voids(still, reach_px=static_reach_px, confirm=static_confirm)
+        on_static = _nearest_px(markers.xy, static) <= static_reach_px
+        kept = markers.subset(~on_static)
+        none = np.zeros(len(kept), int)
+        return Tracked(kept, none + 1, none, int(on_static.sum()), still, static)
     ia, ib = _pairs(before.xy, markers.xy, match_px)
     moves = markers.xy[ib] - before.xy[ia]
     still = np.vstack([still, _still_of(markers.xy, ib, moves, still_px=still_px, moved_px=moved_px)])
