@@ -11,6 +11,7 @@ from utmr.pipeline.markers import (
     Candidates,
     cut_template,
     detect_blobs,
+    grown_box,
     load_template,
     mask_bbox,
     match_templates,
@@ -313,6 +314,8 @@ def test_mask_bbox():
     assert mask_bbox(mask) == (30, 10, 41, 20)
     assert mask_bbox(mask, margin_px=5) == (25, 5, 46, 25)
     assert mask_bbox(mask, margin_px=40) == (0, 0, 60, 50)
+    assert grown_box(mask_bbox(mask), 5, mask.shape) == mask_bbox(mask, margin_px=5)
+    assert grown_box((30, 10, 41, 20), 40, mask.shape) == (0, 0, 60, 50)
     assert mask_bbox(np.zeros((5, 5), bool)) is None
 
 

@@ -471,8 +471,8 @@ class Chain:
                                    search_margin_px=s["search_margin_px"],
                                    refine=s["refine"], lumen_grow_px=s["lumen_grow_px"],
                                    lumen_grow_level=s["lumen_grow_level"],
-                                   roi=None if m.mask is None else markers.mask_bbox(
-                                       m.mask, s["search_margin_px"] + s["lumen_grow_px"]),
+                                   roi=None if m.mask is None else markers.grown_box(
+                                       m.bbox, s["search_margin_px"] + s["lumen_grow_px"], m.mask.shape),
                                    mask=m.mask)
         except ValueError as error:
             return _Out(markers.Candidates.empty(), str(error))
@@ -488,7 +488,7 @@ class Chain:
         if len(recent) < s["min_frames"]:
             return _Out(motion.Motion(markers.Candidates.empty()),
                         f"{len(recent)} of {s['min_frames']} previous frames")
-        roi = None if m.mask is None else markers.mask_bbox(m.mask, s["search_margin_px"])
+        roi = None if m.mask is None else markers.grown_box(m.bbox, s["search_margin_px"], m.mask.shape)
         try:
             found = motion.detect_motion(image, recent, threshold=s["threshold"], sigma_px=s["sigma_px"],
                                          min_separation_px=s["min_separation_px"],

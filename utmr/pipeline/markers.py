@@ -90,8 +90,15 @@ def mask_bbox(mask: np.ndarray, margin_px: int = 0) -> tuple[int, int, int, int]
     x, y, bw, bh = cv2.boundingRect(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
     if bw == 0:
         return None
-    h, w = m.shape
-    return max(x - margin_px, 0), max(y - margin_px, 0), min(x + bw + margin_px, w), min(y + bh + margin_px, h)
+    return grown_box((x, y, x + bw, y + bh), margin_px, m.shape)
+
+
+def grown_box(box: tuple[int, int, int, int], margin_px: int, shape) -> tuple[int, int, int, int]:
+    """``box`` ``(x0, y0, x1, y1)`` (end excluded) grown by ``margin_px`` on every side and
+    clipped to an image of ``shape`` (rows, cols)."""
+    x0, y0, x1, y1 = box
+    h, w = shape
+    return max(x0 - margin_px, 0), max(y0 - margin_px, 0), min(x1 + margin_px, w), min(y1 + margin_px, h)
 
 
 def checked_mask(mask, shape) -> np.ndarray | None:
