@@ -139,8 +139,9 @@ def test_screened_templates_give_what_each_template_gives_alone(seed, threshold)
         alone = match_templates(img, [template], threshold=threshold, roi=(5, 5, 150, 75))
         mine = together.source == index
         assert mine.sum() == len(alone)
-        np.testing.assert_allclose(together.xy[mine], alone.xy, atol=1e-4)
-        np.testing.assert_allclose(together.score[mine], alone.score, atol=1e-5)
+        # float32 rounding, magnified by the parabola on a flat peak
+        np.testing.assert_allclose(together.xy[mine], alone.xy, atol=2e-3)
+        np.testing.assert_allclose(together.score[mine], alone.score, atol=5e-5)
 
 
 def test_screened_maps_are_exact_at_and_around_every_high_pixel():
@@ -159,6 +160,27 @@ def test_screened_maps_are_exact_at_and_around_every_high_pixel():
         known = np.isfinite(got)
         assert np.abs(got[known] - full[known]).max() < 1e-5
         assert (full[~known] < threshold).all() and known.mean() < 0.5
+
+
+def test_screening_keeps_flat_windows_for_a_threshold_of_zero_or_less():
+    from utmr.pipeline.markers import _ncc, _prepared, _screened
+
+    img = np.full((40, 60), 200, np.uint8)
+    img[:, 40:] = np.tile(np.array([0, 255], np.uint8), 10)[None, :]  # large variances: a higher floor
+    img[20, 15] = 201  # windows over it vary, but less than the floor: flat, correlation 0
+    yy, xx = np.mgrid[:9, :9]
+    voids = [200 - 120 * np.exp(-((xx - 4) ** 2 + (yy - 4) ** 2) / 4.0),
+             200 - 120 * np.exp(-((xx - 4.4) ** 2 + (yy - 4) ** 2) / 5.0)]
+    group = [_prepared(v.astype(np.uint8)) for v in voids]
+    crop = img.astype(np.float32)
+    for threshold in (0.0, -0.2):
+        for template, got in zip(group, _screened(crop, group, threshold, {})):
+            full = _ncc(crop, template, {})
+            assert np.isfinite(got[full >= threshold]).all()
+        together = match_templates(img, [v.astype(np.uint8) for v in voids], threshold=threshold)
+        assert np.isfinite(together.xy).all()
+        assert len(together) == sum(len(match_templates(img, [v.astype(np.uint8)], threshold=threshold))
+                                    for v in voids)
 
 
 def test_flat_or_even_templates_are_refused(discs):

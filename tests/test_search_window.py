@@ -1,6 +1,7 @@
-"""The search window of stages 2-5: its box, reach and trust test, and the chain with it (the same
-mask and markers as on the whole frame; the whole frame again when the fill comes too near the
-window's edge, with an automatic seed, or without a previous frame)."""
+"""The search window of stages 2-5: its box, reach and trust test, and the chain with it (on these
+tubes and on the real series the same mask and markers as on the whole frame; the whole frame
+again when the fill comes too near the window's edge, with an automatic seed, or without a
+previous frame)."""
 
 import cv2
 import numpy as np
@@ -136,9 +137,10 @@ def test_track_keeps_the_latest_fill_boxes_and_a_failed_fill_adds_none():
 
 
 @pytest.mark.parametrize("overrides, frames", [
-    ({}, 1),
+    ({}, VESSEL_BOXES),
     ({"mask.window_px": 0}, 0),
-    ({"tracking.enabled": True}, 2),
+    ({"mask.window_px": 0, "tracking.enabled": True}, 2),
+    ({"tracking.enabled": True}, VESSEL_BOXES),
 ])
 def test_prior_frames_covers_the_window(overrides, frames):
     p = params().replace(overrides)
@@ -156,12 +158,12 @@ def test_kcl_preset_window_matches_the_whole_frame_on_the_real_series(kcl_series
     runs = []
     for p in (preset, apply_overrides(preset, ["mask.window_px=0"])):
         chain, result, results = Chain(p, cache=False), None, []
-        for index in range(0, 30):
+        for index in range(scan.n_frames):
             result = chain.run(scan.display(index), spacing_mm=scan.pixel_spacing_mm, frame_index=index,
                                previous=None if result is None else result.track)
             results.append(result)
         runs.append(results)
-    assert sum(r.window is not None for r in runs[0]) >= 25
+    assert sum(r.window is not None for r in runs[0]) >= 85
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a.mask, b.mask)
         np.testing.assert_array_equal(a.markers.xy, b.markers.xy)

@@ -65,8 +65,9 @@ MAX_TICK_MS = 20
 FPS_REFRESH_S = 0.25
 SEED_RGB = (255, 0, 255)
 WINDOW_RGB = (80, 160, 255)
-WINDOW_IMAGES = ("filtered", "edges", "morphology")
-"""Images computed only in the search window (``FrameResult.window``) when there is one."""
+WINDOW_IMAGES = ("spectrum", "filtered", "edges", "morphology")
+"""Images computed only in the search window (``FrameResult.window``) when there is one (the
+spectrum is the filtered image's, 0 outside the window)."""
 DEFAULT_STAGE = "overlay"
 TRACKED_STAGES = STAGE_NAMES[: STAGE_NAMES.index("wire") + 1]
 """The stages whose parameters a frame's tracking prior depends on (the wire stage picks the
@@ -428,9 +429,10 @@ class PlayerPage(QWidget):
         title = f"{stage_label(name)} - frame {frame + 1}"
         if name in WINDOW_IMAGES and result.window is not None:
             why = why + ["in the search window around the previous frames' vessel"]
-            x0, y0, x1, y1 = result.window
-            view.add_boxes([[x0 - 0.5, y0 - 0.5, x1 - 0.5, y1 - 0.5]], layer="window", color=WINDOW_RGB,
-                           width_px=1.0, dashed=True)
+            if name != "spectrum":  # a box in image coordinates
+                x0, y0, x1, y1 = result.window
+                view.add_boxes([[x0 - 0.5, y0 - 0.5, x1 - 0.5, y1 - 0.5]], layer="window", color=WINDOW_RGB,
+                               width_px=1.0, dashed=True)
         self.processedTitle.setText(title + (f"  ({'; '.join(why)})" if why and name != "overlay" else ""))
         if name == "overlay":
             self._draw_final(result)

@@ -16,7 +16,7 @@ import numpy as np
 from utmr.pipeline.chain import Chain
 from utmr.pipeline.params import Params
 from utmr.pipeline.result import FrameResult
-from utmr.pipeline.tracking import Track
+from utmr.pipeline.tracking import VESSEL_BOXES, Track
 
 TRACKING_PRIOR_FRAMES = 2
 """Frames run before a frame without a prior when only the tracking stage needs one."""
@@ -25,11 +25,12 @@ TRACKING_PRIOR_FRAMES = 2
 def prior_frames(params: Params) -> int:
     """How many frames before a frame to run to build its prior: the motion stage's ``frames``
     when it is on (at least :data:`TRACKING_PRIOR_FRAMES` with the tracking stage), else
-    :data:`TRACKING_PRIOR_FRAMES` for the tracking stage, else 1 for the mask stage's search
-    window (``mask.window_px``), else 0."""
+    :data:`TRACKING_PRIOR_FRAMES` for the tracking stage, at least
+    :data:`~utmr.pipeline.tracking.VESSEL_BOXES` with the mask stage's search window
+    (``mask.window_px``: the union of that many fills is its core), else 0."""
     frames = TRACKING_PRIOR_FRAMES if params.enabled("tracking") else 0
     if params.enabled("mask") and params["mask"]["window_px"] > 0:
-        frames = max(frames, 1)
+        frames = max(frames, VESSEL_BOXES)
     if params.enabled("motion"):
         frames = max(frames, int(params["motion"]["frames"]))
     return frames

@@ -235,9 +235,9 @@ def _ncc(img: np.ndarray, template: _Template, stats: dict) -> np.ndarray:
 @dataclass(frozen=True)
 class _Screen:
     """Same-sized templates screened together (:func:`_screened`): ``u`` the mean of their
-    zero-mean pixels scaled to unit norm, ``spread`` the largest norm of one of those minus
-    ``u``, ``tz`` (pixels, k) their zero-mean pixels as columns, ``scale`` (k,) their
-    :attr:`_Template.scale`."""
+    zero-mean pixels each scaled to unit norm (its own norm at most 1), ``spread`` the largest
+    norm of one of those minus ``u``, ``tz`` (pixels, k) their zero-mean pixels as columns,
+    ``scale`` (k,) their :attr:`_Template.scale`."""
 
     u: np.ndarray
     spread: float
@@ -246,18 +246,18 @@ class _Screen:
 
 
 def _screen(group: list[_Template]) -> _Screen:
-    """:class:`_Screen` of ``group``, cached by the templates' pixels."""
-    return _screen_from(tuple(t.t.tobytes() for t in group), group[0].t.shape)
+    """:class:`_Screen` of ``group``, cached by the templates' zero-mean pixels and scales."""
+    return _screen_from(tuple(t.tz.tobytes() for t in group), tuple(t.scale for t in group), group[0].t.shape)
 
 
 @functools.lru_cache(maxsize=16)
-def _screen_from(data: tuple[bytes, ...], shape: tuple[int, int]) -> _Screen:
-    group = [_prepared_from(d, shape, np.dtype(np.float32).str) for d in data]
-    unit = np.stack([t.tz / np.sqrt(float((t.tz * t.tz).sum())) for t in group])
+def _screen_from(data: tuple[bytes, ...], scales: tuple[float, ...], shape: tuple[int, int]) -> _Screen:
+    zero_mean = [np.frombuffer(d, np.float32).reshape(shape) for d in data]
+    unit = np.stack([z / np.sqrt(float((z * z).sum())) for z in zero_mean])
     u = unit.mean(axis=0).astype(np.float32)
     spread = max(float(np.sqrt(((a - u) ** 2).sum())) for a in unit)
-    tz = np.stack([t.tz.ravel() for t in group], axis=1)
-    scale = np.array([t.scale for t in group], np.float32)
+    tz = np.stack([z.ravel() for z in zero_mean], axis=1)
+    scale = np.array(scales, np.float32)
     for a in (u, tz, scale):
         a.flags.writeable = False
     return _Screen(u=u, spread=spread, tz=tz, scale=scale)
@@ -267,7 +267,7 @@ def _screened(img: np.ndarray, group: list[_Template], threshold: float, stats: 
     """:func:`_ncc` of each of the same-sized templates of ``group`` on ``img`` (float32),
     computed only where a template of the group can reach ``threshold`` and next to the pixels
     where one does (``-inf`` elsewhere): enough for the peaks at or above ``threshold`` and for
-    their neighbours.
+    their neighbours (flat windows count as 0, as in :func:`_ncc`).
 
     With ``a`` a template's zero-mean pixels scaled to unit norm and ``u`` the group's mean of
     them, a window's correlation is its dot product with ``u`` plus that with ``a - u``, over
@@ -283,6 +283,8 @@ def _screened(img: np.ndarray, group: list[_Template], threshold: float, stats: 
     along_u = along_u[th // 2 : th // 2 + rows, tw // 2 : tw // 2 + cols]
     bound = cv2.divide(along_u, cv2.sqrt(var * np.float32(th * tw)))
     reach = (bound >= np.float32(threshold - screen.spread - SCREEN_SLACK)).view(np.uint8)
+    if threshold <= 0.0:  # flat windows correlate 0, which reaches such a threshold whatever the bound
+        reach |= flat.view(np.uint8)
     maps = [np.full((rows, cols), -np.inf, np.float32) for _ in group]
     xs, ys = _nonzero_xy(reach)
     if not len(xs):

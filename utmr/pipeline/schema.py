@@ -387,10 +387,12 @@ SCHEMA: tuple[Stage, ...] = (
                  help="Bright means at least this fraction of the lumen's median gray level "
                  "in the filtered image (its input when the filter is off)."),
                _p("window_px", "int", 0, 0, 160, 4, unit="px", required=False,
-                 help="Search window: with the previous frame's fill known, the filter, edges, "
-                 "morphology and fill run only in its bounding box grown by this many px (on the "
-                 "whole frame again when the new fill comes too near the window's edge); 0 = the "
-                 "whole frame every time. Not with an automatic seed."),
+                 help="Search window: with the previous frames' fills known, the filter, edges, "
+                 "morphology and fill run only in their bounding box grown by this many px (on the "
+                 "whole frame again when the new fill comes within the stages' reach of the "
+                 "window's edge: keep it above about 4 filter sigmas plus the morphology's kernels); "
+                 "nearly the whole frame's result (rounding and Canny's far edge links differ), "
+                 "faster; 0 = the whole frame every time. Not with an automatic seed."),
                _p("fill_holes", "bool", True,
                  help="Fill holes inside the mask (markers inside the lumen stay inside)."),
                _p("min_area_px", "int", 50, 1, 100000, 10, unit="px",

@@ -7,16 +7,24 @@ grown by a margin, grown further to lengths the DFT handles fast, or to the whol
 would reach the frame's border (so the FFT's wrap-around there is the whole frame's, as in
 :func:`~utmr.pipeline.fft_filter.lowpass_in_box`).
 
-Inside the window the stages give what they give on the whole frame, except near its edge:
-the filter mixes in the window's opposite edge within ``4 * sigma + 1`` px of it, Canny's
-gradient and thinning look ``aperture // 2 + 1`` px beyond a pixel, and each morphological
-operation its kernel's reach (twice its half-size for the compound ones). A fill whose
-bounding box comes within that reach (:func:`front_reach_px`, plus what the mask stage's own
-closing and growth reach) of a window side inside the frame is not trusted
-(:func:`holds`): the chain then runs the stages again on the whole frame. The window's core is
-the union of the latest frames' fills (:data:`~utmr.pipeline.tracking.VESSEL_BOXES` of them),
-so a fill that changes its shape from frame to frame (a branch filled in one frame and not in
-the next) stays inside it.
+Inside the window the stages give nearly what they give on the whole frame. Near its edge
+they differ: the filter mixes in the window's opposite edge within ``4 * sigma + 1`` px of it,
+Canny's gradient and thinning look ``aperture // 2 + 1`` px beyond a pixel, and each
+morphological operation its kernel's reach (twice its half-size for the compound ones). A fill
+whose bounding box comes within that reach (:func:`front_reach_px`, plus what the mask stage's
+own closing and growth reach) of a window side inside the frame is not trusted (:func:`holds`):
+the chain then runs the stages again on the whole frame. The window's core is the union of the
+latest frames' fills (:data:`~utmr.pipeline.tracking.VESSEL_BOXES` of them), so a fill that
+changes its shape from frame to frame (a branch filled in one frame and not in the next) stays
+inside it.
+
+It is an approximation, not an identity, in two ways no reach removes: the filter's DFT of the
+window's length rounds differently from the whole frame's (about 1 % of the pixels 1 gray
+level apart anywhere in the window), which can move an edge pixel; and Canny keeps a weak edge
+connected through weak edges to a strong one however far away, so a strong edge outside the
+window can decide an edge inside it. On the shipped real series with ``kcl.json`` the masks and
+markers are the same as on the whole frame in all 100 frames; on random moving tubes a few
+frames in a hundred differ by a few pixels of mask.
 
 Boxes are ``(x0, y0, x1, y1)`` in px, ends excluded, x = column, y = row.
 """
@@ -54,8 +62,9 @@ def window_box(box: tuple[int, int, int, int], margin_px: int,
 
 def front_reach_px(*, sigma_px: float | None, aperture: int | None, ops: Iterable[MorphOp]) -> int:
     """How far (px) from the window's edge the filter (largest sigma ``sigma_px``, None when
-    off), Canny (``aperture``, None when off) and the morphology ``ops`` can differ from the
-    whole frame's."""
+    off), Canny (``aperture``, None when off; its hysteresis is not counted, see the module
+    docstring) and the morphology ``ops`` can differ from the whole frame's by more than
+    rounding."""
     reach = 0 if sigma_px is None else math.ceil(4.0 * float(sigma_px)) + 1
     if aperture is not None:
         reach += int(aperture) // 2 + 1
