@@ -307,15 +307,15 @@ class Chain:
         if seed is None and s["seed"] is not None:
             seed, source = s["seed"], "preset"
         filtered, contour, front = outs["filter"].value[0], outs["morphology"].value, None
-        mask = None
+        mask = box = None
         if window is not None:
             try:
                 mask = Chain._fill(p, contour, seed, window)
+                box = markers.mask_bbox(mask)
             except ValueError:
                 mask = None
-            if mask is None or not search_window.holds(markers.mask_bbox(mask), window, mask.shape,
-                                                       Chain._window_reach(p)):
-                mask, window = None, None
+            if mask is None or not search_window.holds(box, window, mask.shape, Chain._window_reach(p)):
+                mask = box = window = None
                 filter_out = Chain._filter(p, outs["slicing"].value)
                 edges_out = Chain._edges(p, filter_out.value[0])
                 front = (filter_out, edges_out, Chain._morphology(p, edges_out.value))
@@ -328,12 +328,13 @@ class Chain:
                                          threshold=s["auto_threshold"]), "auto"
             if mask is None:
                 mask = Chain._fill(p, contour, seed, None)
+                box = markers.mask_bbox(mask)
             lumen = grow_into_bright(mask, filtered, steps=s["bright_grow_px"], level=s["bright_level"])
         except ValueError as error:
             return _Out(_MaskOut(target, None, seed, source if seed is not None else None, None, None, window, front),
                         str(error))
         masked = apply_mask(target, mask, outside=s["outside"])
-        return _Out(_MaskOut(masked, mask, seed, source, markers.mask_bbox(mask), lumen, window, front))
+        return _Out(_MaskOut(masked, mask, seed, source, box, lumen, window, front))
 
     @staticmethod
     def _fill(p: Params, contour: np.ndarray, seed, window) -> np.ndarray:
