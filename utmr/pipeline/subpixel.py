@@ -12,6 +12,7 @@ Points are ``[x, y]`` in px (x = column, y = row, centre of the top-left pixel a
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,15 +39,27 @@ def _moment_terms(reach: int) -> np.ndarray:
     return terms
 
 
+@functools.lru_cache(maxsize=8)
+def _flat_offsets(reach: int, width: int) -> np.ndarray:
+    """Flat index offsets (k,) of the square of half-side ``reach`` (:func:`square_offsets`
+    order) in an image ``width`` px wide (read-only)."""
+    dx, dy = square_offsets(reach)[:2]
+    flat = dy * width + dx
+    flat.flags.writeable = False
+    return flat
+
+
 def _patches(image: np.ndarray, lumen: np.ndarray, pixel: np.ndarray, reach: int):
     """The squares of half-side ``reach`` of ``image`` (as float64; the edge repeated beyond
     the frame) and of ``lumen`` (False beyond the frame) centred on ``pixel`` ((m, 2) int
     [x, y]), each flattened row by row to (m, k)."""
+    h, w = image.shape
+    xs, ys = pixel.T.tolist()
+    if min(xs) >= reach and min(ys) >= reach and max(xs) < w - reach and max(ys) < h - reach:
+        flat = np.array([y * w + x for x, y in zip(xs, ys)])[:, None] + _flat_offsets(reach, w)
+        return image.ravel()[flat].astype(np.float64), lumen.ravel()[flat]
     flat, in_frame = square_window(image.shape, pixel, reach)
-    inside = np.take(lumen.ravel(), flat)
-    if in_frame is not None:
-        inside &= in_frame
-    return np.take(image.ravel(), flat).astype(np.float64), inside
+    return image.ravel()[flat].astype(np.float64), lumen.ravel()[flat] & in_frame
 
 
 def _plane_fit(moments: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -54,24 +67,36 @@ def _plane_fit(moments: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     Syy, Sxy)`` (m, 6) and sums ``(S v, S x v, S y v)`` (m, 3) of its values v: the symmetric
     3 x 3 normal equations solved by their adjugate, with :data:`RIDGE` added to the slopes'
     diagonal terms only (a ring on one line gets no slope across it; the level is not pulled
-    towards 0)."""
-    n, sx, sy, sxx, syy, sxy = (moments[:, i] for i in range(6))
-    sxx, syy = sxx + RIDGE, syy + RIDGE
-    c00, c01, c02 = sxx * syy - sxy * sxy, sy * sxy - sx * syy, sx * sxy - sxx * sy
-    c11, c12, c22 = n * syy - sy * sy, sx * sy - n * sxy, n * sxx - sx * sx
-    det = n * c00 + sx * c01 + sy * c02
-    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # no plane (an empty ring): such markers stay
-    r0, r1, r2 = rhs[:, 0], rhs[:, 1], rhs[:, 2]
-    return np.column_stack([c00 * r0 + c01 * r1 + c02 * r2, c01 * r0 + c11 * r1 + c12 * r2,
-                            c02 * r0 + c12 * r1 + c22 * r2]) / det[:, None]
+    towards 0). Plain Python per marker: markers are few."""
+    planes = []
+    for (n, sx, sy, sxx, syy, sxy), (r0, r1, r2) in zip(moments.tolist(), rhs.tolist()):
+        sxx, syy = sxx + RIDGE, syy + RIDGE
+        c00, c01, c02 = sxx * syy - sxy * sxy, sy * sxy - sx * syy, sx * sxy - sxx * sy
+        c11, c12, c22 = n * syy - sy * sy, sx * sy - n * sxy, n * sxx - sx * sx
+        det = n * c00 + sx * c01 + sy * c02
+        if not abs(det) > 1e-12:
+            det = math.inf  # no plane (an empty ring): such markers stay
+        planes.append([(c00 * r0 + c01 * r1 + c02 * r2) / det, (c01 * r0 + c11 * r1 + c12 * r2) / det,
+                       (c02 * r0 + c12 * r1 + c22 * r2) / det])
+    return np.array(planes)
+
+
+@functools.lru_cache(maxsize=8)
+def _offset_rows(reach: int) -> np.ndarray:
+    """The offsets of :func:`square_offsets` ``(reach)`` as (1, 2, k) float64 [[dx], [dy]] px
+    (read-only)."""
+    rows = np.stack(square_offsets(reach)[2:4])[None]
+    rows.flags.writeable = False
+    return rows
 
 
 def _distances(offsets: np.ndarray, frac: np.ndarray) -> np.ndarray:
-    """(m, k) distances (px) from each pixel at ``offsets`` ((k, 2)) to the points ``frac``
-    ((m, 2) [x, y] px), both relative to the same centre pixel."""
-    dx = offsets[:, 0] - frac[:, 0, None]
-    dy = offsets[:, 1] - frac[:, 1, None]
-    return np.sqrt(dx * dx + dy * dy)
+    """(m, k) distances (px) from each pixel at ``offsets`` ((1, 2, k), :func:`_offset_rows`)
+    to the points ``frac`` ((m, 2) [x, y] px), both relative to the same centre pixel."""
+    d = offsets - frac[:, :, None]
+    d *= d
+    r = np.add(d[:, 0], d[:, 1])
+    return np.sqrt(r, out=r)
 
 
 @dataclass(frozen=True)
@@ -125,36 +150,41 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     if len(xy) == 0:
         none = np.zeros(0) if contrast else None
         return Placement(xy.copy(), np.zeros(0), none, none, none)
-    reach = int(np.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX)))  # the whole disc at any drift
-    offsets = square_offsets(reach)[4]
+    reach = math.ceil(max(ring_px, radius_px + 1.0 + MAX_DRIFT_PX))  # the whole disc at any drift
+    offsets = _offset_rows(reach)
     terms = _moment_terms(reach)
     basis = terms[:, :3]
     pixel = np.rint(xy).astype(int)
     values, inside = _patches(image, lumen, pixel, reach)
     start = xy - pixel  # each marker relative to its patch's centre pixel, px
     low, high = start - MAX_DRIFT_PX, start + MAX_DRIFT_PX
-    here = start.copy()
+    here = start
     r = _distances(offsets, here)
-    ring = (inside & (r > radius_px + 0.5) & (r <= ring_px)).astype(np.float64)
+    edge = radius_px + 0.5
+    ring = (inside & (r > edge) & (r <= ring_px)).astype(np.float64)
     ring_moments = ring @ terms
     fitted = ring_moments[:, 0] >= MIN_RING_PX
     plane = _plane_fit(ring_moments, (ring * values) @ basis)
     below = plane @ basis.T - values
-    depth = np.where(inside, below, 0.0)
-    depth[depth <= MIN_DEPTH] = 0.0
-    moments = np.zeros((len(xy), 6))
+    dark = inside & (below > MIN_DEPTH)
+    dark &= fitted[:, None]  # markers without a plane weigh nothing, so they stay
+    depth = np.where(dark, below, 0.0)
     for step in range(ITERATIONS):
         if step:
             r = _distances(offsets, here)
-        weight = depth * np.minimum(np.maximum(radius_px + 0.5 - r, 0.0), 1.0)  # disc, 1 px soft edge
+        weight = np.subtract(edge, r, out=r)  # disc, 1 px soft edge
+        np.maximum(weight, 0.0, out=weight)
+        np.minimum(weight, 1.0, out=weight)
+        weight *= depth
         moments = weight @ terms
-        move = fitted & (moments[:, 0] > 0)
+        move = moments[:, 0] > 0
         if not move.any():
             break
-        total = np.where(move, moments[:, 0], 1.0)
-        new = np.where(move[:, None], moments[:, 1:3] / total[:, None], here)
-        new = np.minimum(np.maximum(new, low), high)
-        converged = np.abs(new - here).max() < CONVERGED_PX
+        new = here.copy()
+        np.divide(moments[:, 1:3], moments[:, :1], out=new, where=move[:, None])
+        np.maximum(new, low, out=new)
+        np.minimum(new, high, out=new)
+        converged = step + 1 == ITERATIONS or np.abs(new - here).max() < CONVERGED_PX
         here = new
         if converged:
             break
@@ -162,7 +192,7 @@ def detrended_centroid(image: np.ndarray, xy: np.ndarray, *, lumen: np.ndarray, 
     if not contrast:
         return Placement(placed, _roundness(moments, move))
     level = plane[:, 0] + plane[:, 1] * here[:, 0] + plane[:, 2] * here[:, 1]
-    peak, mean, depth = _contrast(below, inside & (_distances(offsets, here) <= radius_px + 0.5), ring, fitted,
+    peak, mean, depth = _contrast(below, inside & (_distances(offsets, here) <= edge), ring, fitted,
                                   level)
     return Placement(placed, _roundness(moments, move), peak, mean, depth)
 
@@ -188,13 +218,18 @@ def _contrast(below: np.ndarray, disc: np.ndarray, ring: np.ndarray, fitted: np.
 def _roundness(moments: np.ndarray, placed: np.ndarray) -> np.ndarray:
     """The smaller over the larger principal second moment about their centroid of weights with
     the moments ``(S, Sx, Sy, Sxx, Syy, Sxy)`` (m, 6): 1 for a round spot, 0 for a line; NaN
-    where ``placed`` ((m,) bool) is false."""
-    total = np.where(placed, moments[:, 0], 1.0)
-    cx, cy = moments[:, 1] / total, moments[:, 2] / total
-    xx = moments[:, 3] / total - cx * cx
-    yy = moments[:, 4] / total - cy * cy
-    xy = moments[:, 5] / total - cx * cy
-    half_trace = 0.5 * (xx + yy)
-    spread = np.sqrt(np.maximum(half_trace**2 - (xx * yy - xy * xy), 0.0))
-    roundness = (half_trace - spread) / np.maximum(half_trace + spread, 1e-12)
-    return np.where(placed, np.clip(roundness, 0.0, 1.0), np.nan)
+    where ``placed`` ((m,) bool) is false. Plain Python per marker: markers are few."""
+    roundness = []
+    for (total, sx, sy, sxx, syy, sxy), ok in zip(moments.tolist(), placed.tolist()):
+        if not ok:
+            roundness.append(math.nan)
+            continue
+        cx, cy = sx / total, sy / total
+        xx = sxx / total - cx * cx
+        yy = syy / total - cy * cy
+        xy = sxy / total - cx * cy
+        half_trace = 0.5 * (xx + yy)
+        spread = math.sqrt(max(half_trace * half_trace - (xx * yy - xy * xy), 0.0))
+        ratio = (half_trace - spread) / max(half_trace + spread, 1e-12)
+        roundness.append(min(1.0, max(0.0, ratio)))
+    return np.array(roundness)
