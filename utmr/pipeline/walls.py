@@ -129,6 +129,68 @@ def _ray_table(n_angles: int, row: float, col: float):
     return dirs, mm_per_px, dx, dy
 
 
+def _windows(number: np.ndarray, step: np.float32, r_max: float, dx: np.ndarray, dy: np.ndarray):
+    """Windows of samples ``number`` (int; (m, 1, s) per point, or (s,) the same for every
+    point) on every ray: the samples' radii (float32 px, ``number * step`` capped at
+    ``r_max``) and their offsets ``dx * radii``, ``dy * radii`` from the point ((m, n_angles,
+    s), or (n_angles, s)); returned as (x offsets, y offsets, radii)."""
+    radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
+    return dx * radii, dy * radii, radii
+
+
+@functools.lru_cache(maxsize=32)
+def _first_windows(n_angles: int, row: float, col: float, n: int, step_px: float, r_max: float, last: int):
+    """:func:`_windows` of samples 0 .. n (capped at sample ``last``), the same for every point.
+    Cached; read-only."""
+    _, _, dx, dy = _ray_table(n_angles, row, col)
+    tables = _windows(np.minimum(np.arange(n + 1), last), np.float32(step_px), r_max, dx, dy)
+    for a in tables:
+        a.setflags(write=False)
+    return tables
+
+
+def _window_hits(mask_u8: np.ndarray, q: np.ndarray, ox: np.ndarray, oy: np.ndarray, radii: np.ndarray):
+    """Crossing radius (m, n_angles) px (float64, inf where none) on every ray of the points
+    ``q`` ((2, m) float32 [x, y] px) within windows of :func:`_windows` (offsets ``ox``, ``oy``,
+    ``radii``); and (m, n_angles) bool, which rays cross."""
+    x = ox + q[0][:, None, None]
+    y = oy + q[1][:, None, None]
+    v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
+    m, n_angles, size = v.shape
+    below = v < _LEVEL
+    j = below.argmax(axis=2)  # the first sample outside, by (point, ray)
+    at = j + np.arange(0, m * n_angles * size, size).reshape(m, n_angles)  # in v, flattened
+    ar = j if radii.ndim == 1 else j + np.arange(0, m * size, size)[:, None]  # in radii, flattened
+    v, radii = v.ravel(), radii.ravel()
+    crossed = below.ravel()[at]
+    return np.where(crossed, _crossing(radii[ar - 1], radii[ar], v[at - 1], v[at]), np.inf), crossed
+
+
+def _beyond_windows(mask_u8, q, hit, end, limit, step, r_max, dx, dy) -> None:
+    """Samples every ray without a crossing in ``hit`` ((m, n_angles) px, inf where none; filled
+    in place) of the points ``q`` ((2, m) float32 px) from its last sample taken, ``end`` ((m,)
+    int), up to sample ``limit`` ((m, n_angles))."""
+    n_angles = hit.shape[1]
+    more = np.flatnonzero((limit > end[:, None]) & np.isinf(hit))
+    if not len(more):
+        return
+    pi, ai = np.divmod(more, n_angles)
+    end = end[pi]
+    count = limit.ravel()[more].astype(np.intp) - end + 1
+    start = np.cumsum(count) - count
+    radii = np.minimum((np.arange(int(count.sum())) - np.repeat(start - end, count)).astype(np.float32) * step,
+                       np.float32(r_max))
+    x = np.repeat(dx[ai, 0], count) * radii + np.repeat(q[0][pi], count)
+    y = np.repeat(dy[ai, 0], count) * radii + np.repeat(q[1][pi], count)
+    v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(-1)
+    outside = np.flatnonzero(v < _LEVEL)
+    if len(outside):
+        j = outside[np.minimum(np.searchsorted(outside, start), len(outside) - 1)]
+        got = (j >= start) & (j < start + count)
+        j = j[got]
+        hit.ravel()[more[got]] = _crossing(radii[j - 1], radii[j], v[j - 1], v[j])
+
+
 def sparse_ray_distance(
     mask: np.ndarray,
     points_xy,
@@ -169,57 +231,36 @@ def sparse_ray_distance(
     mask_u8 = m.view(np.uint8) * np.uint8(255)
     pxy = pts.T.astype(np.float32)
     inside = _sample(mask_u8, pxy[:1], pxy[1:])[0] >= _LEVEL
-    inner = np.flatnonzero(inside)
-    every = len(inner) == k
-    q = pxy if every else pxy[:, inner]
+    every = inside.all()
+    inner = slice(None) if every else np.flatnonzero(inside)
+    q = pxy[:, inner]
     # Windows: samples first .. first + n of every ray of every inner point, as (point, ray,
     # sample); points without a crossing on any ray go on with a window twice as long.
-    ni = len(inner)
-    if ni * n_angles > _FEW_RAYS:
-        n = max(int(np.ceil(window_px / step_px)), 1)
-        first = _safe_start(mask_u8, pts if every else pts[inner], step_px)
-    else:
+    ni = q.shape[1]
+    if ni * n_angles <= _FEW_RAYS:
         n = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
-        first = np.zeros(ni, np.intp)
-    hit = np.full((ni, n_angles), np.inf)  # crossing radius px, by (inner point, ray)
-    end = first.copy()  # the number of the last sample taken on each point's rays
-    todo = np.arange(ni)
+        hit, crossed = _window_hits(mask_u8, q, *_first_windows(int(n_angles), row, col, n, float(step_px), r_max, last))
+        end = np.full(ni, min(n, last))  # the number of the last sample taken on each point's rays
+    else:
+        n = max(int(np.ceil(window_px / step_px)), 1)
+        first = _safe_start(mask_u8, pts[inner], step_px)
+        hit, crossed = _window_hits(mask_u8, q, *_windows(np.minimum(first[:, None, None] + np.arange(n + 1), last),
+                                                         step, r_max, dx, dy))
+        end = np.minimum(first + n, last)
+    todo = np.flatnonzero(~crossed.any(axis=1) & (end < last))
     while len(todo):
+        n *= 2
         number = np.minimum(end[todo][:, None, None] + np.arange(n + 1), last)
-        radii = np.minimum(number.astype(np.float32) * step, np.float32(r_max))
-        x = dx * radii + q[0][todo][:, None, None]
-        y = dy * radii + q[1][todo][:, None, None]
-        v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
-        below = v < _LEVEL
-        j = below.argmax(axis=2)  # the first sample outside, by (point, ray)
-        size = n + 1
-        at = j + np.arange(0, len(todo) * n_angles * size, size).reshape(-1, n_angles)  # in v, flattened
-        ar = j + np.arange(0, len(todo) * size, size)[:, None]  # in radii, flattened
-        v, radii = v.ravel(), radii.ravel()
-        crossed = below.ravel()[at]
-        hit[todo] = np.where(crossed, _crossing(radii[ar - 1], radii[ar], v[at - 1], v[at]), np.inf)
+        hit[todo], crossed = _window_hits(mask_u8, q[:, todo], *_windows(number, step, r_max, dx, dy))
         end[todo] = number[:, 0, -1]
         todo = todo[~crossed.any(axis=1) & (end[todo] < last)]
-        n *= 2
-    # Beyond the window, only as far as a crossing would have to be to beat the best one.
-    limit = np.minimum(np.ceil((hit * mm_per_px).min(axis=1)[:, None] / mm_per_px / step_px), last)
-    more = np.flatnonzero((limit > end[:, None]) & np.isinf(hit))
-    if len(more):
-        pi, ai = np.divmod(more, n_angles)
-        end = end[pi]
-        count = limit.ravel()[more].astype(np.intp) - end + 1
-        start = np.cumsum(count) - count
-        radii = np.minimum((np.arange(int(count.sum())) - np.repeat(start - end, count)).astype(np.float32) * step,
-                           np.float32(r_max))
-        x = np.repeat(dx[ai, 0], count) * radii + np.repeat(q[0][pi], count)
-        y = np.repeat(dy[ai, 0], count) * radii + np.repeat(q[1][pi], count)
-        v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(-1)
-        outside = np.flatnonzero(v < _LEVEL)
-        if len(outside):
-            j = outside[np.minimum(np.searchsorted(outside, start), len(outside) - 1)]
-            got = (j >= start) & (j < start + count)
-            j = j[got]
-            hit.ravel()[more[got]] = _crossing(radii[j - 1], radii[j], v[j - 1], v[j])
+    # Beyond the window, only as far as a crossing would have to be to beat the best one. That
+    # sample number is largest for the largest best crossing over the smallest mm per px (float
+    # division is monotonic), so nothing is sampled when even that is no farther than every end.
+    near = (hit * mm_per_px).min(axis=1)
+    if ni and float(near.max()) / float(mm_per_px.min()) / step_px > end.min():
+        _beyond_windows(mask_u8, q, hit, end, np.minimum(np.ceil(near[:, None] / mm_per_px / step_px), last),
+                        step, r_max, dx, dy)
     hit[np.isinf(hit)] = r_max
     best = np.argmin(hit * mm_per_px, axis=1)
     dist_in = hit[np.arange(len(best)), best]
