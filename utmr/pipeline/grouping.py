@@ -119,7 +119,8 @@ def _labels(xy: np.ndarray, distance_px: float) -> tuple[np.ndarray, int]:
     n = len(xy)
     if n <= _DENSE_MAX:
         a, b = np.nonzero(cdist(xy, xy, "sqeuclidean") <= distance_px * distance_px)
-        labels, k = _few_components(n, a.tolist(), b.tolist())
+        upper = a < b  # each pair once, no self-pairs
+        labels, k = _few_components(n, a[upper].tolist(), b[upper].tolist())
         return np.array(labels), k
     pairs = cKDTree(xy).query_pairs(distance_px, output_type="ndarray")
     labels = _components(n, pairs[:, 0], pairs[:, 1])
@@ -146,11 +147,11 @@ def group_candidates(candidates: Candidates, *, distance_px: float) -> Markers:
     order = np.lexsort(
         (candidates.size_px, candidates.source, candidates.score, candidates.xy[:, 1], candidates.xy[:, 0])
     )
-    xy = candidates.xy[order]
+    xy = candidates.xy.take(order, 0)
     score = candidates.score[order]
     size = candidates.size_px[order]
     labels, m = _labels(xy, float(distance_px))
-    return _merged(xy, score, np.ones(n, int), size, labels, m)
+    return _merged(xy, score, None, size, labels, m)
 
 
 def merge_close(markers: Markers, *, distance_px: float) -> Markers:
@@ -166,19 +167,19 @@ def merge_close(markers: Markers, *, distance_px: float) -> Markers:
     return _merged(markers.xy, markers.score, markers.count, size, labels, m)
 
 
-def _merged(xy: np.ndarray, score: np.ndarray, count: np.ndarray, size: np.ndarray, labels: np.ndarray,
+def _merged(xy: np.ndarray, score: np.ndarray, count: np.ndarray | None, size: np.ndarray, labels: np.ndarray,
             m: int) -> Markers:
-    """The ``m`` markers of the groups ``labels`` of points ``xy`` with ``score``, ``count`` and
-    ``size``, sorted by y then x."""
+    """The ``m`` markers of the groups ``labels`` of points ``xy`` with ``score``, ``count``
+    (None: one each) and ``size``, sorted by y then x."""
     weight = np.maximum(score, 1e-6)
     wsum = np.bincount(labels, weight, m)
     cx = np.bincount(labels, weight * xy[:, 0], m) / wsum
     cy = np.bincount(labels, weight * xy[:, 1], m) / wsum
     best = np.full(m, -np.inf)
     np.maximum.at(best, labels, score)
-    total = np.bincount(labels, count, m).astype(int)
+    total = np.bincount(labels, minlength=m) if count is None else np.bincount(labels, count, m).astype(int)
     msize = np.bincount(labels, weight * size, m) / wsum
     out = np.lexsort((cx, cy))
     return Markers(
-        xy=np.column_stack([cx, cy])[out], score=best[out], count=total[out], size_px=msize[out]
+        xy=np.column_stack([cx, cy]).take(out, 0), score=best[out], count=total[out], size_px=msize[out]
     )

@@ -35,7 +35,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import splev, splprep
+from scipy.interpolate import BSpline, splprep
 from scipy.spatial.distance import cdist
 
 SIZE_RATIO = 1.2
@@ -237,7 +237,7 @@ def fit_wire(
         if last:
             path = path[::-1]
     order = np.array(path, int)
-    ordered = pts[order]
+    ordered = pts.take(order, 0)
     m = len(ordered)
     gaps = ordered[1:] - ordered[:-1]
     u = np.empty(m)
@@ -245,14 +245,14 @@ def fit_wire(
     np.cumsum(np.hypot(gaps[:, 0], gaps[:, 1]), out=u[1:])
     u /= u[-1]
     k = min(int(degree), m - 1)
-    tck, _ = splprep(ordered.T, u=u, k=k, s=0)
+    (knots, coefficients, k), _ = splprep(ordered.T, u=u, k=k, s=0)
     # parameters of the samples: samples_per_gap equal steps across each gap, then the end
     us = np.empty(samples_per_gap * (m - 1) + 1)
     np.add(u[:-1, None], (u[1:] - u[:-1])[:, None] * _fractions(int(samples_per_gap)),
            out=us[:-1].reshape(m - 1, samples_per_gap))
     us[-1] = 1.0
-    spline = np.empty((len(us), 2))
-    spline[:, 0], spline[:, 1] = splev(us, tck)
+    # BSpline evaluates both coordinates in one call, with the same de Boor recurrence as splev
+    spline = BSpline.construct_fast(knots, np.array(coefficients).T, k)(us)
     steps = spline[1:] - spline[:-1]
     arc = np.empty(len(us))
     arc[0] = 0.0
