@@ -223,6 +223,21 @@ def test_values_with_equal_python_hashes_still_invalidate_the_cache():
     assert np.array_equal(second.images["sliced"].astype(int), first.images["sliced"].astype(int) - (frame > 1))
 
 
+def test_main_chain_is_the_largest_linked_group_then_the_best_scored_then_the_first():
+    from utmr.pipeline.chain import main_chain
+
+    # three groups linked by gaps <= 10 px: {0, 1, 4} (a chain through 4), {2, 3}, {5}
+    xy = np.array([[0.0, 0.0], [20.0, 0.0], [100.0, 0.0], [108.0, 0.0], [10.0, 0.0], [200.0, 0.0]])
+    score = np.array([0.1, 0.1, 0.9, 0.9, 0.1, 0.5])
+    np.testing.assert_array_equal(main_chain(xy, score, max_gap_px=10.0), [0, 1, 4])
+    # a gap of exactly the limit links; on equal sizes the higher total score wins
+    np.testing.assert_array_equal(main_chain(xy[[0, 4, 2, 3]], score[[0, 4, 2, 3]], max_gap_px=10.0), [2, 3])
+    # on equal sizes and totals the group holding the lowest index wins
+    np.testing.assert_array_equal(main_chain(xy[[2, 3, 0, 4]], np.ones(4), max_gap_px=10.0), [0, 1])
+    assert len(main_chain(np.zeros((0, 2)), np.zeros(0), max_gap_px=10.0)) == 0
+    np.testing.assert_array_equal(main_chain(xy[:1], score[:1], max_gap_px=10.0), [0])
+
+
 def test_off_path_markers_kept_or_dropped():
     # four dots down the tube and a fifth 7 px beside the second: a side branch of the ordering tree
     side = (DOTS[1][0] - 7.0, DOTS[1][1])

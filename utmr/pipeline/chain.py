@@ -49,8 +49,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from utmr.errors import UtmrError
 from utmr.pipeline import (dog, grouping, markers, motion, risk, search_window, subpixel, tip_angle, tracking, walls,
@@ -727,10 +725,13 @@ def main_chain(xy: np.ndarray, score: np.ndarray, *, max_gap_px: float) -> np.nd
     if len(points) == 0:
         return np.zeros(0, int)
     gaps = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
-    _, labels = connected_components(csr_matrix(gaps <= max_gap_px), directed=False)
-    counts = np.bincount(labels)
-    totals = np.bincount(labels, weights=np.asarray(score, np.float64))
-    best = max(range(len(counts)), key=lambda g: (counts[g], totals[g], -int(np.flatnonzero(labels == g)[0])))
+    a, b = np.nonzero(np.triu(gaps <= max_gap_px, 1))
+    labels, k = grouping.linked_groups(len(points), a.tolist(), b.tolist())
+    labels = np.array(labels)
+    counts = np.bincount(labels, minlength=k)
+    totals = np.bincount(labels, weights=np.asarray(score, np.float64), minlength=k)
+    # groups are numbered by their lowest index, so on equal counts and totals the lower number wins
+    best = max(range(k), key=lambda g: (counts[g], totals[g], -g))
     return np.flatnonzero(labels == best)
 
 

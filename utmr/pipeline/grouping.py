@@ -85,9 +85,10 @@ def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return rank[root]
 
 
-def _few_components(n: int, a: list[int], b: list[int]) -> tuple[list[int], int]:
-    """:func:`_components` for few nodes, and the number of components: union-find in plain
-    Python, every root its component's lowest node."""
+def linked_groups(n: int, a: list[int], b: list[int]) -> tuple[list[int], int]:
+    """Connected-component labels 0..k-1 of n nodes joined by the pairs ``(a[i], b[i])``
+    (numbered in order of each component's lowest node, as :func:`_components`), and k: a
+    union-find in plain Python, for few nodes."""
     root = list(range(n))
     for i, j in zip(a, b):
         while root[i] != i:
@@ -120,7 +121,7 @@ def _labels(xy: np.ndarray, distance_px: float) -> tuple[np.ndarray, int]:
     if n <= _DENSE_MAX:
         a, b = np.nonzero(cdist(xy, xy, "sqeuclidean") <= distance_px * distance_px)
         upper = a < b  # each pair once, no self-pairs
-        labels, k = _few_components(n, a[upper].tolist(), b[upper].tolist())
+        labels, k = linked_groups(n, a[upper].tolist(), b[upper].tolist())
         return np.array(labels), k
     pairs = cKDTree(xy).query_pairs(distance_px, output_type="ndarray")
     labels = _components(n, pairs[:, 0], pairs[:, 1])
