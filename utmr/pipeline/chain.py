@@ -244,7 +244,8 @@ class Chain:
         is not the whole frame; else None."""
         s = p["mask"]
         seed = seed_arg if seed_arg is not None else s["seed"]
-        if s["window_px"] <= 0 or not p.enabled("mask") or seed is None or previous is None or not previous.vessel_boxes:
+        if (s["window_px"] <= 0 or not p.enabled("mask") or seed is None or previous is None
+                or not previous.vessel_boxes):
             return None
         window = search_window.window_box(search_window.union(previous.vessel_boxes), s["window_px"], shape)
         return window if window is not None and search_window.contains_point(window, seed) else None

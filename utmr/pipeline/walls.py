@@ -239,7 +239,8 @@ def sparse_ray_distance(
     ni = q.shape[1]
     if ni * n_angles <= _FEW_RAYS:
         n = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
-        hit, crossed = _window_hits(mask_u8, q, *_first_windows(int(n_angles), row, col, n, float(step_px), r_max, last))
+        first_windows = _first_windows(int(n_angles), row, col, n, float(step_px), r_max, last)
+        hit, crossed = _window_hits(mask_u8, q, *first_windows)
         end = np.full(ni, min(n, last))  # the number of the last sample taken on each point's rays
     else:
         n = max(int(np.ceil(window_px / step_px)), 1)
