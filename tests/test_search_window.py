@@ -147,6 +147,12 @@ def test_prior_frames_covers_the_window(overrides, frames):
     assert prior_frames(p) == frames
 
 
+def test_the_window_is_a_speed_setting_the_tuner_leaves_alone():
+    from utmr.pipeline.schema import search_space
+
+    assert "mask.window_px" not in {d.path for d in search_space()}
+
+
 def test_kcl_preset_window_matches_the_whole_frame_on_the_real_series(kcl_series):
     from utmr.pipeline import apply_overrides, load_preset
     from utmr.resources import preset_path

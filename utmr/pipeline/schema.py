@@ -386,7 +386,7 @@ SCHEMA: tuple[Stage, ...] = (
                _p("bright_level", "float", 0.5, 0.0, 1.0, 0.01, required=False,
                  help="Bright means at least this fraction of the lumen's median gray level "
                  "in the filtered image (its input when the filter is off)."),
-               _p("window_px", "int", 0, 0, 160, 4, unit="px", required=False,
+               _p("window_px", "int", 0, 0, 160, 4, unit="px", required=False, tunable=False,
                  help="Search window: with the previous frames' fills known, the filter, edges, "
                  "morphology and fill run only in their bounding box grown by this many px (on the "
                  "whole frame again when the new fill comes within the stages' reach of the "
