@@ -183,6 +183,26 @@ def test_screening_keeps_flat_windows_for_a_threshold_of_zero_or_less():
                                     for v in voids)
 
 
+def test_plateau_peaks_gives_one_pixel_per_touching_group_in_row_order():
+    from utmr.pipeline.markers import plateau_peaks
+
+    peaks = np.zeros((6, 7), bool)
+    peaks[0, 6] = peaks[1, 0] = True  # flat neighbours across a row's end, not 8-neighbours
+    peaks[3, 2] = peaks[4, 3] = peaks[4, 1] = True  # one group (diagonal neighbours)
+    peaks[5, 6] = True
+    np.testing.assert_array_equal(plateau_peaks(peaks), [6, 7, 23, 41])
+    lone = np.zeros((6, 7), bool)
+    lone[[0, 2, 2, 5], [3, 0, 5, 6]] = True  # none touch: no labelling needed, the same answer
+    np.testing.assert_array_equal(plateau_peaks(lone), np.flatnonzero(lone))
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        random = rng.random((12, 15)) < 0.08
+        _, labels = cv2.connectedComponents(random.view(np.uint8), connectivity=8)
+        flat = np.flatnonzero(random)
+        firsts = sorted(flat[labels.ravel()[flat] == k].min() for k in np.unique(labels.ravel()[flat]))
+        np.testing.assert_array_equal(plateau_peaks(random), firsts)
+
+
 def test_flat_or_even_templates_are_refused(discs):
     img, _ = discs
     with pytest.raises(ValueError, match="flat"):

@@ -31,8 +31,8 @@ import functools
 import cv2
 import numpy as np
 
-from utmr.pipeline.markers import (Candidates, _clip_roi, _parabolic_offsets, checked_mask, plateau_peaks,
-                                   refine_dark_centroid)
+from utmr.pipeline.markers import (_CROSS, Candidates, _clip_roi, _neighbourhoods, _vertex_offsets, checked_mask,
+                                   plateau_peaks, refine_dark_centroid)
 from utmr.pipeline.vessel_mask import grow_into_bright
 from utmr.pipeline.windows import square_offsets
 
@@ -183,23 +183,26 @@ def detect_dog(
     if flat.size == 0:
         return Candidates.empty()
     ys, xs = np.divmod(flat, response.shape[1])
-    ys, xs = _spot_like(peak, ys, xs, float(max_elongation))
+    around, inner = _neighbourhoods(peak, ys, xs)
+    spot = _spot_like(around, float(max_elongation))
+    ys, xs, around, inner = ys[spot], xs[spot], around[spot], inner[spot]
     if max_depth < 1.0 and lumen is not None and ys.size:
         deep_enough = small[ys, xs] >= (1.0 - max_depth) * _lumen_level_at(crop, lumen, ys, xs, sigma_large_px)
-        ys, xs = ys[deep_enough], xs[deep_enough]
+        ys, xs, around, inner = ys[deep_enough], xs[deep_enough], around[deep_enough], inner[deep_enough]
     if ys.size == 0:
         return Candidates.empty()
     size = _void_diameter_at(crop, large, ys, xs)
-    dx, dy = _parabolic_offsets(peak, ys, xs)
-    local = np.column_stack([xs + dx, ys + dy])
+    start = np.array((xs, ys)).T
+    local = start + _vertex_offsets(around, inner)
     if refine == "centroid":
-        start = np.column_stack([xs, ys]).astype(np.float64)
+        start = start.astype(np.float64)
         centred, _ = refine_dark_centroid(crop, start, size, mask=lumen)
         moved = np.any(centred != start, axis=1)
         local[moved] = centred[moved]
-    xy = (local + np.array([cx0, cy0])).astype(np.float64)
+    xy = local + np.array([cx0, cy0])
     value = response[ys, xs].astype(np.float64)
-    score = np.clip(value / np.maximum(large[ys, xs].astype(np.float64), 1.0), 0.0, 1.0)
+    # np.clip(..., 0.0, 1.0) as two ufuncs (the same values, a zero's sign included)
+    score = np.minimum(1.0, np.maximum(0.0, value / np.maximum(large[ys, xs].astype(np.float64), 1.0)))
     return Candidates(xy=xy, score=score, source=np.full(len(value), DOG_SOURCE, int), size_px=size)
 
 
@@ -325,26 +328,28 @@ def _gaussian_window(sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 @functools.lru_cache(maxsize=1)
-def _void_window() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The square of half-side :data:`VOID_REACH_PX` px, row by row: offsets dy, dx (int), the
-    pixels within that reach and those within 1.5 px (bool). Cached; read-only."""
+def _void_window() -> tuple[np.ndarray, np.ndarray, int]:
+    """The pixels within :data:`VOID_REACH_PX` px: offsets dy, dx (int), those within 1.5 px
+    first (then row by row), and how many lie within 1.5 px. Cached; read-only."""
     dx, dy = square_offsets(VOID_REACH_PX)[:2]
     r2 = dx * dx + dy * dy
-    out = (dy, dx, r2 <= VOID_REACH_PX * VOID_REACH_PX, r2 <= 2)
-    for a in out[2:]:
+    order = np.flatnonzero(r2 <= VOID_REACH_PX * VOID_REACH_PX)
+    order = order[np.argsort(r2[order] > 2, kind="stable")]
+    out = (dy[order], dx[order])
+    for a in out:
         a.flags.writeable = False
-    return out
+    return out + (int(np.count_nonzero(r2 <= 2)),)
 
 
 def _void_diameter_at(image: np.ndarray, level: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
     """At the pixels (ys, xs): the diameter (px) of the disc as large as the void there, from
     the pixels within :data:`VOID_REACH_PX` px darker than halfway between the surroundings'
     ``level`` (the large blur) and the darkest pixel within 1.5 px; at least 1 px."""
-    dy, dx, reach, core = _void_window()
+    dy, dx, n_core = _void_window()
     values = image.ravel()[_clamped_indices(image.shape, ys, xs, dy, dx)]
-    darkest = np.where(core, values, np.inf).min(axis=1)
+    darkest = values[:, :n_core].min(axis=1)
     half = 0.5 * (level[ys, xs] + darkest)
-    area = ((values < half[:, None]) & reach).sum(axis=1)
+    area = np.count_nonzero(values < half[:, None], axis=1)
     return np.maximum(2.0 * np.sqrt(area / np.pi), 1.0)
 
 
@@ -356,18 +361,15 @@ def _grown(lumen: np.ndarray, margin_px: int) -> np.ndarray:
     return cv2.dilate(lumen.view(np.uint8), disc).view(bool)
 
 
-def _spot_like(r: np.ndarray, ys: np.ndarray, xs: np.ndarray, max_ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """The peaks (ys, xs) of ``r`` whose Hessian (finite differences, edge pixels replicated)
-    has two negative eigenvalues with a ratio of at most ``max_ratio``:
-    ``trace² / det < (max_ratio + 1)² / max_ratio``."""
-    h, w = r.shape
-    xl, xr = np.maximum(xs - 1, 0), np.minimum(xs + 1, w - 1)
-    yl, yr = np.maximum(ys - 1, 0), np.minimum(ys + 1, h - 1)
-    c = r[ys, xs].astype(np.float64)
-    dxx = r[ys, xl] + r[ys, xr] - 2.0 * c
-    dyy = r[yl, xs] + r[yr, xs] - 2.0 * c
-    dxy = 0.25 * (r[yr, xr] - r[yr, xl] - r[yl, xr] + r[yl, xl])
+def _spot_like(around: np.ndarray, max_ratio: float) -> np.ndarray:
+    """Whether the Hessian at each centre of ``around`` (n, 3, 3) (finite differences, see
+    :func:`~utmr.pipeline.markers._neighbourhoods`) has two negative eigenvalues with a ratio
+    of at most ``max_ratio``: ``trace² / det < (max_ratio + 1)² / max_ratio``."""
+    lines = around.reshape(-1, 9)[:, _CROSS]
+    # [dxx, dyy]: both sides of each line minus twice its centre
+    second = lines[:, :, 0] + lines[:, :, 2] - 2.0 * around[:, 1, 1:2].astype(np.float64)
+    dxx, dyy = second[:, 0], second[:, 1]
+    dxy = 0.25 * (around[:, 2, 2] - around[:, 2, 0] - around[:, 0, 2] + around[:, 0, 0])
     det = dxx * dyy - dxy * dxy
     trace = dxx + dyy
-    keep = (det > 0) & (trace < 0) & (trace * trace * max_ratio < (max_ratio + 1.0) ** 2 * det)
-    return ys[keep], xs[keep]
+    return (det > 0) & (trace < 0) & (trace * trace * max_ratio < (max_ratio + 1.0) ** 2 * det)

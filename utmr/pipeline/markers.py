@@ -112,13 +112,22 @@ def checked_mask(mask, shape) -> np.ndarray | None:
 
 
 def plateau_peaks(peaks: np.ndarray) -> np.ndarray:
-    """Flat indices of the True pixels of ``peaks`` (2-D bool), one per 8-connected group (its
-    first pixel in row order): a plateau of equal maxima gives one candidate."""
+    """Flat indices, ascending, of the True pixels of ``peaks`` (2-D bool), one per 8-connected
+    group (its first pixel in row order): a plateau of equal maxima gives one candidate. When
+    no two pixels can touch, each is its own group and the labelling is skipped."""
     flat = np.flatnonzero(peaks)
-    if flat.size == 0:
+    if flat.size < 2 or not _may_touch(flat, peaks.shape[1]):
         return flat
     _, labels = cv2.connectedComponents(peaks.view(np.uint8), connectivity=8)
-    return flat[np.unique(labels.ravel()[flat], return_index=True)[1]]
+    return np.sort(flat[np.unique(labels.ravel()[flat], return_index=True)[1]])
+
+
+def _may_touch(flat: np.ndarray, w: int) -> bool:
+    """Whether any two of the pixels ``flat`` (ascending flat indices into rows of ``w`` px) may
+    be 8-neighbours: a later pixel at +1 or at +w-1 .. +w+1 of one (never False for two that
+    touch; also True for some that do not, across a row's end)."""
+    ends = np.searchsorted(flat, flat[:, None] + np.array([1, 2, w - 1, w + 2]))
+    return bool((ends[:, 1::2] > ends[:, ::2]).any())
 
 
 def _clip_roi(roi, shape) -> tuple[int, int, int, int]:
@@ -168,23 +177,40 @@ def _prepared_from(data: bytes, shape: tuple[int, ...], dtype: str) -> _Template
                      flat=float(t.max()) == float(t.min()))
 
 
-def _parabola_vertex(left: np.ndarray, centre: np.ndarray, right: np.ndarray, valid: np.ndarray):
-    """Offset in [-0.5, 0.5] of the vertex of the parabola through three equally spaced values."""
-    curv = left - 2.0 * centre + right
-    ok = valid & (curv < 0)
-    off = 0.5 * (left - right) / np.where(ok, curv, -1.0)
-    return np.minimum(np.maximum(np.where(ok, off, 0.0), -0.5), 0.5)
+_STEPS = np.array([-1, 0, 1])
+"""Offsets (px) of a pixel's 3 x 3 neighbourhood along one axis."""
+
+_CROSS = np.array([[3, 4, 5], [1, 4, 7]])
+"""Positions in a flattened 3 x 3 neighbourhood of the lines through its centre along x and y."""
+
+
+def _neighbourhoods(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3, 3) values of ``r`` around the pixels (ys, xs), edge pixels replicated
+    (``[k, 1 + i, 1 + j]`` is ``r`` at row ``ys[k] + i``, column ``xs[k] + j``, i and j in
+    -1..1 px), and (n, 2) bool: whether each pixel lies off the border of ``r`` along x, along y."""
+    h, w = r.shape
+    reach = np.array((xs, ys)).T[:, :, None] + _STEPS
+    clamped = np.minimum(np.maximum(reach, 0), np.array(((w - 1,), (h - 1,))))
+    around = r[clamped[:, 1, :, None], clamped[:, 0, None, :]]
+    return around, clamped[:, :, 2] - clamped[:, :, 0] == 2
 
 
 def _parabolic_offsets(r: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel (dx, dy) of the peaks (ys, xs) of ``r`` (0 on the border of ``r``)."""
-    h, w = r.shape
-    c = r[ys, xs]
-    xl, xr = np.maximum(xs - 1, 0), np.minimum(xs + 1, w - 1)
-    yl, yr = np.maximum(ys - 1, 0), np.minimum(ys + 1, h - 1)
-    dx = _parabola_vertex(r[ys, xl], c, r[ys, xr], (xs > 0) & (xs < w - 1))
-    dy = _parabola_vertex(r[yl, xs], c, r[yr, xs], (ys > 0) & (ys < h - 1))
-    return dx, dy
+    off = _vertex_offsets(*_neighbourhoods(r, ys, xs))
+    return off[:, 0], off[:, 1]
+
+
+def _vertex_offsets(around: np.ndarray, inner: np.ndarray) -> np.ndarray:
+    """(n, 2) offsets ``[dx, dy]`` in [-0.5, 0.5] px of the vertices of the parabolas through
+    each centre of ``around`` (:func:`_neighbourhoods`) and its neighbours along x and along y
+    (0 where ``inner`` is False or the values do not curve down)."""
+    lines = around.reshape(-1, 9)[:, _CROSS]
+    left, centre, right = lines[:, :, 0], lines[:, :, 1], lines[:, :, 2]
+    curv = left - 2.0 * centre + right
+    ok = inner & (curv < 0)
+    off = 0.5 * (left - right) / np.where(ok, curv, -1.0)
+    return np.minimum(np.maximum(np.where(ok, off, 0.0), -0.5), 0.5)
 
 
 def normalised_correlation(image: np.ndarray, template: np.ndarray) -> np.ndarray:
