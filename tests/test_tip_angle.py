@@ -86,3 +86,6 @@ def test_refusals():
         tip_angle(mask, spline, tip, box_width_px=0, box_height_px=24)
     with pytest.raises(ValueError, match="outside the tip box"):
         tip_angle(mask, spline, (150.0, 100.0), box_width_px=10, box_height_px=10)
+    repeated = np.vstack([np.repeat([tip], 3, axis=0), straight_wire(tip, 0.0, step=5.0)[3:]])
+    with pytest.raises(ValueError, match="no wire direction"):  # samples on one point, not a ZeroDivisionError
+        tip_angle(mask, repeated, tip, box_width_px=6, box_height_px=6)

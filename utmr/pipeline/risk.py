@@ -49,8 +49,9 @@ def risk_colors(distance_mm, *, safe_mm: float, medium_mm: float, danger_mm: flo
     ramps = np.empty((len(seg), 3))
     for c in range(3):
         ramps[:, c] = np.interp(seg, levels, _RAMP[c])
+    # rounded half up: the values are in [0, 255], so the cast's truncation is the floor
     ramps += 0.5
-    return np.floor(ramps, out=ramps).astype(np.uint8)
+    return ramps.astype(np.uint8)
 
 
 def _fixed(xy: np.ndarray, scale: float) -> np.ndarray:

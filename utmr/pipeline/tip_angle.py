@@ -63,16 +63,16 @@ def _edge_pixels(mask: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.nda
     h, w = mask.shape
     sy0, sy1 = max(y0 - 1, 0), min(y1 + 1, h)
     sx0, sx1 = max(x0 - 1, 0), min(x1 + 1, w)
-    # the box and a ring of neighbours as 0 / 1, background beyond the image
-    padded = cv2.copyMakeBorder(mask[sy0:sy1, sx0:sx1].view(np.uint8), sy0 - (y0 - 1), y1 + 1 - sy1,
-                                sx0 - (x0 - 1), x1 + 1 - sx1, cv2.BORDER_CONSTANT, value=0)
-    # edge pixels: lumen minus its erosion by a cross (lumen with all four neighbours lumen)
-    found = cv2.findNonZero(cv2.subtract(padded, cv2.erode(padded, _CROSS))[1:-1, 1:-1])
+    # the box and a ring of neighbours as 0 / 1, eroded by a cross (lumen with all four
+    # neighbours lumen) with background beyond the image
+    near = mask[sy0:sy1, sx0:sx1].view(np.uint8)
+    eroded = cv2.erode(near, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    r0, r1, c0, c1 = y0 - sy0, y1 - sy0, x0 - sx0, x1 - sx0
+    # edge pixels: lumen minus its erosion (never negative: the cross holds its centre)
+    found = cv2.findNonZero(near[r0:r1, c0:c1] - eroded[r0:r1, c0:c1])
     if found is None:
         return np.zeros((0, 2), np.float32)
-    edges = found.reshape(-1, 2).astype(np.float32)
-    edges += np.array([x0, y0], np.float32)
-    return edges
+    return np.add(found.reshape(-1, 2), (x0, y0), dtype=np.float32)
 
 
 def _fit(points: np.ndarray, wire_dir: tuple[float, float]):
@@ -80,7 +80,7 @@ def _fit(points: np.ndarray, wire_dir: tuple[float, float]):
     degrees) of the L2 line through ``points``, or three Nones with too few points."""
     if len(points) < MIN_WALL_PIXELS:
         return None, None, None
-    vx, vy, px, py = (float(v) for v in cv2.fitLine(points, cv2.DIST_L2, 0, 0.01, 0.01).ravel())
+    vx, vy, px, py = cv2.fitLine(points, cv2.DIST_L2, 0, 0.01, 0.01).ravel().tolist()
     norm = math.hypot(vx, vy)
     vx, vy = vx / norm, vy / norm
     dot = vx * wire_dir[0] + vy * wire_dir[1]
@@ -88,6 +88,20 @@ def _fit(points: np.ndarray, wire_dir: tuple[float, float]):
         vx, vy, dot = -vx, -vy, -dot
     angle = math.degrees(math.acos(min(dot, 1.0)))
     return np.array([vx, vy]), np.array([px, py]), angle
+
+
+def _run_end(points: list, start: int, step: int, box: tuple[float, float, float, float]) -> int:
+    """The index of the last of ``points`` (list of [x, y] px) inside ``box`` ``(x0, y0, x1,
+    y1)`` px (edges included) on the way from ``start`` (inside) by ``step`` (1: forwards,
+    -1: backwards) before the first one outside."""
+    x0, y0, x1, y1 = box
+    end = start
+    following = points[start + 1:] if step > 0 else points[:start][::-1]
+    for x, y in following:
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            break
+        end += step
+    return end
 
 
 def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_height_px: float) -> TipAngle:
@@ -106,49 +120,47 @@ def tip_angle(mask: np.ndarray, spline_xy, tip_xy, *, box_width_px: float, box_h
         raise ValueError(f"tip box sides must be positive, got {box_width_px} x {box_height_px} px")
     spline = np.asarray(spline_xy, np.float64).reshape(-1, 2)
     tip = np.asarray(tip_xy, np.float64).reshape(2)
-    bx0, bx1 = tip[0] - 0.5 * box_width_px, tip[0] + 0.5 * box_width_px
-    by0, by1 = tip[1] - 0.5 * box_height_px, tip[1] + 0.5 * box_height_px
-    box = (float(bx0), float(by0), float(bx1), float(by1))
+    tx, ty = tip.tolist()
+    half_w, half_h = 0.5 * float(box_width_px), 0.5 * float(box_height_px)
+    bx0, bx1, by0, by1 = tx - half_w, tx + half_w, ty - half_h, ty + half_h
+    box = (bx0, by0, bx1, by1)
     if len(spline) < 2:
         raise ValueError("fewer than two spline samples")
-    xs, ys = spline[:, 0].tolist(), spline[:, 1].tolist()
-    gaps = spline - tip
-    start = int(np.argmin(np.hypot(gaps[:, 0], gaps[:, 1])))
-
-    def inside(i: int) -> bool:
-        return box[0] <= xs[i] <= box[2] and box[1] <= ys[i] <= box[3]
-
-    if not inside(start):
+    points = spline.tolist()
+    start = int(np.hypot(spline[:, 0] - tx, spline[:, 1] - ty).argmin())
+    sx, sy = points[start]
+    if not (box[0] <= sx <= box[2] and box[1] <= sy <= box[3]):
         raise ValueError("the tip's spline sample is outside the tip box")
     # the run of samples inside the box through the tip sample, forwards and backwards
-    end_fwd = start
-    while end_fwd + 1 < len(xs) and inside(end_fwd + 1):
-        end_fwd += 1
-    end_back = start
-    while end_back > 0 and inside(end_back - 1):
-        end_back -= 1
+    end_fwd = _run_end(points, start, 1, box)
+    end_back = _run_end(points, start, -1, box)
     far = end_fwd if end_fwd - start >= start - end_back else end_back
     if far == start:
         raise ValueError("fewer than two spline samples inside the tip box; make the box larger")
-    wx, wy = xs[start] - xs[far], ys[start] - ys[far]
+    wx, wy = sx - points[far][0], sy - points[far][1]
     norm = math.hypot(wx, wy)
+    if norm == 0.0:
+        raise ValueError("the spline samples inside the tip box all lie on one point: no wire direction")
     wire_dir = (wx / norm, wy / norm)
 
     h, w = m.shape
     ix0, iy0 = max(math.ceil(bx0), 0), max(math.ceil(by0), 0)
     ix1, iy1 = min(math.floor(bx1) + 1, w), min(math.floor(by1) + 1, h)
     edges = _edge_pixels(m, ix0, iy0, ix1, iy1) if ix1 > ix0 and iy1 > iy0 else np.zeros((0, 2), np.float32)
-    rel = edges - np.array([xs[start], ys[start]], np.float32)
-    cross = np.float32(wire_dir[0]) * rel[:, 1] - np.float32(wire_dir[1]) * rel[:, 0]
-    left_dir, left_pt, left_angle = _fit(edges[cross < 0], wire_dir)
-    right_dir, right_pt, right_angle = _fit(edges[cross > 0], wire_dir)
+    # the side of the wire's line: wx (y - sy) - wy (x - sx), float32 (both products, then their difference)
+    rel = edges - np.array([sx, sy], np.float32)
+    rel *= np.array([wire_dir[1], wire_dir[0]], np.float32)
+    cross = rel[:, 1] - rel[:, 0]
+    left_dir, left_pt, left_angle = _fit(edges.compress(cross < 0, axis=0), wire_dir)
+    right_dir, right_pt, right_angle = _fit(edges.compress(cross > 0, axis=0), wire_dir)
     if left_dir is None and right_dir is None:
         raise ValueError("no vessel wall inside the tip box")
 
     def gap(direction, point) -> float:
         if direction is None:
             return math.inf
-        return abs(direction[0] * (tip[1] - point[1]) - direction[1] * (tip[0] - point[0]))
+        (dx, dy), (px, py) = direction.tolist(), point.tolist()
+        return abs(dx * (ty - py) - dy * (tx - px))
 
     nearer = "left" if gap(left_dir, left_pt) <= gap(right_dir, right_pt) else "right"
     return TipAngle(

@@ -105,7 +105,8 @@ def _pairs(a: np.ndarray, b: np.ndarray, within_px: float) -> tuple[np.ndarray, 
         return np.zeros(0, int), np.zeros(0, int)
     d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
     to_b, to_a = d.argmin(axis=1), d.argmin(axis=0)
-    ia = np.flatnonzero((to_a[to_b] == np.arange(len(a))) & (d[np.arange(len(a)), to_b] <= within_px))
+    rows = np.arange(len(a))
+    ia = ((to_a[to_b] == rows) & (d[rows, to_b] <= within_px)).nonzero()[0]
     return ia, to_b[ia]
 
 
@@ -131,7 +132,7 @@ def _still_of(current_xy: np.ndarray, ib: np.ndarray, moves: np.ndarray, *, stil
     ``still_px`` while :data:`MIN_MOVING_PAIRS` or more, and at least half of the pairs, moved
     ``moved_px`` or more."""
     moved = np.hypot(moves[:, 0], moves[:, 1])
-    moving = int((moved >= moved_px).sum())
+    moving = np.count_nonzero(moved >= moved_px)
     if moving < MIN_MOVING_PAIRS or 2 * moving < len(moved):
         return np.zeros((0, 2))
     return current_xy[ib[moved <= still_px]]
@@ -190,8 +191,8 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
     older. Distances are px.
     """
     still = np.zeros((0, 2)) if previous is None else previous.still_xy
-    nothing = np.zeros(len(markers), int)
     if previous is None or lumen is None:
+        nothing = np.zeros(len(markers), int)
         return Tracked(markers, nothing + 1, nothing, 0, still, static_voids(still, reach_px=static_reach_px,
                                                                  confirm=static_confirm))
     before = previous.markers
@@ -200,10 +201,10 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
         on_static = _nearest_px(markers.xy, static) <= static_reach_px
         kept = markers.subset(~on_static)
         none = np.zeros(len(kept), int)
-        return Tracked(kept, none + 1, none, int(on_static.sum()), still, static)
+        return Tracked(kept, none + 1, none, int(np.count_nonzero(on_static)), still, static)
     ia, ib = _pairs(before.xy, markers.xy, match_px)
     moves = markers.xy[ib] - before.xy[ia]
-    still = np.vstack([still, _still_of(markers.xy, ib, moves, still_px=still_px, moved_px=moved_px)])
+    still = np.concatenate([still, _still_of(markers.xy, ib, moves, still_px=still_px, moved_px=moved_px)])
     still = still[-MAX_SIGHTINGS:]
     static = static_voids(still, reach_px=static_reach_px, confirm=static_confirm)
     on_static = _nearest_px(markers.xy, static) <= static_reach_px
@@ -212,29 +213,28 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
     age = np.ones(len(kept), int)
     followed, now = _pairs(predicted, kept.xy, gate_px)
     age[now] += previous.age[followed]
-    missing = np.flatnonzero((_nearest_px(predicted, kept.xy) > gate_px) & (previous.coast < max_coast)
-                             & (previous.age >= min_age))
+    missing = ((_nearest_px(predicted, kept.xy) > gate_px) & (previous.coast < max_coast)
+               & (previous.age >= min_age)).nonzero()[0]
     h, w = lumen.shape
-    inside = missing[(predicted[missing, 0] > -0.5) & (predicted[missing, 0] < w - 0.5)
-                     & (predicted[missing, 1] > -0.5) & (predicted[missing, 1] < h - 0.5)]
+    inside = np.array([i for i, (x, y) in zip(missing.tolist(), predicted[missing].tolist())
+                       if -0.5 < x < w - 0.5 and -0.5 < y < h - 0.5], int)
     found = np.zeros(0, int)
     xy = np.zeros((0, 2))
     if len(inside):
         placed = subpixel.detrended_centroid(image, predicted[inside], lumen=lumen, radius_px=radius_px,
                                              ring_width_px=ring_width_px, contrast=True)
-        col = np.clip(np.rint(placed.xy[:, 0]).astype(int), 0, w - 1)
-        row = np.clip(np.rint(placed.xy[:, 1]).astype(int), 0, h - 1)
+        col, row = np.minimum(np.maximum(np.rint(placed.xy).astype(int), 0), (w - 1, h - 1)).T
         good = (lumen[row, col] & (placed.peak_contrast >= min_peak) & (placed.mean_contrast >= min_mean)
                 & ((min_depth <= 0.0) | (placed.peak_depth >= min_depth))
                 & ~(placed.roundness < min_roundness) & np.isfinite(placed.roundness)
                 & (_nearest_px(placed.xy, static) > static_reach_px) & (_nearest_px(placed.xy, kept.xy) > gate_px))
         chosen: list[int] = []
-        for i in np.flatnonzero(good):  # in the previous frame's order: the first of two close ones wins
+        for i in good.nonzero()[0]:  # in the previous frame's order: the first of two close ones wins
             if not chosen or _nearest_px(placed.xy[i:i + 1], placed.xy[chosen])[0] > gate_px:
                 chosen.append(i)
         found, xy = inside[chosen], placed.xy[chosen]
     if len(found) == 0:
-        return Tracked(kept, age, np.zeros(len(kept), int), int(on_static.sum()), still, static)
+        return Tracked(kept, age, np.zeros(len(kept), int), int(np.count_nonzero(on_static)), still, static)
     size = None if kept.size_px is None or before.size_px is None else np.concatenate(
         [kept.size_px, before.size_px[found]])
     joined = Markers(xy=np.vstack([kept.xy, xy]), score=np.concatenate([kept.score, before.score[found]]),
@@ -242,4 +242,4 @@ def track_markers(image: np.ndarray, markers: Markers, previous: Track | None, *
     order = np.lexsort((joined.xy[:, 0], joined.xy[:, 1]))  # as Markers.moved_to sorts
     coast = np.concatenate([np.zeros(len(kept), int), previous.coast[found] + 1])[order]
     age = np.concatenate([age, previous.age[found]])[order]
-    return Tracked(joined.moved_to(joined.xy), age, coast, int(on_static.sum()), still, static)
+    return Tracked(joined.moved_to(joined.xy), age, coast, int(np.count_nonzero(on_static)), still, static)
