@@ -23,11 +23,11 @@ TRACKING_PRIOR_FRAMES = 2
 
 
 def prior_frames(params: Params) -> int:
-    """How many frames before a frame to run to build its prior: the motion stage's ``frames``
-    when it is on (at least :data:`TRACKING_PRIOR_FRAMES` with the tracking stage), else
-    :data:`TRACKING_PRIOR_FRAMES` for the tracking stage, at least
-    :data:`~utmr.pipeline.tracking.VESSEL_BOXES` with the mask stage's search window
-    (``mask.window_px``: the union of that many fills is its core), else 0."""
+    """How many frames before a frame to run to build its prior: the largest of what the stages
+    that read it need, 0 if none does. The tracking stage needs :data:`TRACKING_PRIOR_FRAMES`,
+    the mask stage's search window (``mask.window_px``)
+    :data:`~utmr.pipeline.tracking.VESSEL_BOXES` (the union of that many fills is its core),
+    the motion stage its ``frames``."""
     frames = TRACKING_PRIOR_FRAMES if params.enabled("tracking") else 0
     if params.enabled("mask") and params["mask"]["window_px"] > 0:
         frames = max(frames, VESSEL_BOXES)

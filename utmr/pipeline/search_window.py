@@ -1,4 +1,4 @@
-"""The search window: stages 2-5 (filter, edges, morphology, fill) around the previous frame's vessel.
+"""The search window: stages 2-5 (filter, edges, morphology, fill) around the latest frames' vessel.
 
 Frames come a few per second and the vessel moves little between them, while the filter, Canny
 and the morphology cost as much on the tissue around it as on the lumen. With a previous
