@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from utmr.atomic import atomic_directory, atomic_write_json, atomic_write_text, refuse_existing
+from utmr.atomic import OUTPUT_RECORD, atomic_directory, atomic_write_json, atomic_write_text, refuse_existing
 from utmr.errors import UtmrError
 
 
@@ -44,14 +44,71 @@ def test_directory_is_all_or_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
     with atomic_directory(target) as tmp:
         (tmp / "done.png").write_bytes(b"x")
-    assert [p.name for p in target.iterdir()] == ["done.png"]
+    assert sorted(p.name for p in target.iterdir()) == [OUTPUT_RECORD, "done.png"]
     with pytest.raises(UtmrError, match="not empty"):
         with atomic_directory(target):
             pass
     with atomic_directory(target, force=True) as tmp:
         (tmp / "new.png").write_bytes(b"y")
-    assert [p.name for p in target.iterdir()] == ["new.png"]
+        (tmp / "plots").mkdir()
+        (tmp / "plots" / "a.png").write_bytes(b"z")
+    assert sorted(p.name for p in target.iterdir()) == [OUTPUT_RECORD, "new.png", "plots"]
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    with atomic_directory(target, force=True) as tmp:  # its own earlier output, subfolders too
+        (tmp / "again.png").write_bytes(b"w")
+    assert sorted(p.name for p in target.iterdir()) == [OUTPUT_RECORD, "again.png"]
+
+
+def test_force_never_deletes_files_utmr_did_not_write(tmp_path):
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "thesis.docx").write_text("years of work")
+    with pytest.raises(UtmrError, match="did not write it"):
+        with atomic_directory(mine, force=True) as tmp:
+            (tmp / "truth.json").write_text("{}")
+    assert [p.name for p in mine.iterdir()] == ["thesis.docx"]
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        (tmp / "a.png").write_bytes(b"x")
+    (out / "notes.txt").write_text("added by hand")
+    with pytest.raises(UtmrError, match=r"did not write \(notes.txt\)"):
+        with atomic_directory(out, force=True):
+            pass
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "a.png", "notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "thesis"]
+
+
+def test_current_folder_and_dot_paths(tmp_path, monkeypatch):
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    for path in (".", "..", "sub/.."):
+        with pytest.raises(UtmrError, match="current folder or holds it"):
+            with atomic_directory(path, force=True):
+                pass
+    with atomic_directory("sub/../out") as tmp:  # resolved, so the temporary folder has a name
+        (tmp / "a.png").write_bytes(b"x")
+    assert sorted(p.name for p in here.iterdir()) == ["out"]
+
+
+def test_failed_final_rename_leaves_the_old_folder_and_no_temporary(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        (tmp / "old.png").write_bytes(b"x")
+    real_replace = os.replace
+
+    def refuse_second(src, dst):
+        if str(src).endswith(".partial"):
+            raise OSError(16, "Device or resource busy")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", refuse_second)
+    with pytest.raises(OSError, match="busy"):
+        with atomic_directory(out, force=True) as tmp:
+            (tmp / "new.png").write_bytes(b"y")
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "old.png"]
 
 
 def test_refuse_existing(tmp_path):
@@ -61,3 +118,5 @@ def test_refuse_existing(tmp_path):
     with pytest.raises(UtmrError, match="--force"):
         refuse_existing(path, force=False)
     refuse_existing(path, force=True)
+    with pytest.raises(UtmrError, match="is a folder"):
+        refuse_existing(tmp_path, force=True)

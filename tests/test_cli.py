@@ -40,3 +40,19 @@ def test_python_dash_m_is_the_same_command():
     done = subprocess.run([sys.executable, "-m", "utmr", "header", "/nonexistent/x"], capture_output=True, text=True)
     assert done.returncode == 1
     assert done.stderr.strip() == "utmr header: error: /nonexistent/x: no such file or folder"
+
+
+@pytest.mark.parametrize("error, shown", [
+    (PermissionError(13, "Permission denied", "/data/out.json"), "/data/out.json: Permission denied"),
+    (OSError(18, "Invalid cross-device link", "/tmp/.a.tmp", None, "/mnt/a.json"), "/mnt/a.json: Invalid cross-device link"),
+    (OSError("disk on fire"), "disk on fire"),
+])
+def test_file_system_errors_become_one_line(monkeypatch, capsys, error, shown):
+    import utmr.commands.demo as demo
+
+    def failing(args):
+        raise error
+
+    monkeypatch.setattr(demo, "run", failing)
+    assert main(["demo", "--out", "x"]) == 1
+    assert capsys.readouterr().err == f"utmr demo: error: {shown}\n"

@@ -102,8 +102,12 @@ def test_non_empty_out_is_refused_unless_force(files, capsys):
     assert main(args) == 1
     assert "folder is not empty" in capsys.readouterr().err
     assert (out / "old.txt").exists()
-    assert main(args + ["--force"]) == 0
-    assert not (out / "old.txt").exists() and (out / "summary.json").is_file()
+    assert main(args + ["--force"]) == 1  # never deletes a file utmr did not write
+    assert "did not write" in capsys.readouterr().err and (out / "old.txt").exists()
+    (out / "old.txt").unlink()
+    assert main(args) == 0
+    assert main(args + ["--force"]) == 0  # its own earlier report is replaced
+    assert (out / "summary.json").is_file()
 
 
 def test_label_count_must_match(files, capsys):

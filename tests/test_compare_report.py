@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from utmr.atomic import OUTPUT_RECORD
 from utmr.compare import score_run
 from utmr.compare import plots as plots_module
 from utmr.compare.report import (
@@ -116,7 +117,8 @@ def test_format_summary(good):
 def test_write_report_single_run(tmp_path, good):
     out = write_report([good], tmp_path / "report")
     assert sorted(p.name for p in out.iterdir()) == [
-        "error_histogram.png", "error_scatter.png", "per_frame.csv", "per_frame.png", "summary.json", "table.md",
+        OUTPUT_RECORD, "error_histogram.png", "error_scatter.png", "per_frame.csv", "per_frame.png", "summary.json",
+        "table.md",
     ]
     assert (out / "per_frame.csv").read_text() == per_frame_csv(good)
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary_dict([good])))
@@ -127,7 +129,8 @@ def test_write_report_single_run(tmp_path, good):
 
 def test_write_report_several_runs(tmp_path, good, shifted):
     out = write_report([good, shifted], tmp_path / "report")
-    assert sorted(p.name for p in out.iterdir()) == ["good", "runs_error.png", "shifted", "summary.json", "table.md"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        OUTPUT_RECORD, "good", "runs_error.png", "shifted", "summary.json", "table.md"]
     for run in ("good", "shifted"):
         assert sorted(p.name for p in (out / run).iterdir()) == [
             "error_histogram.png", "error_scatter.png", "per_frame.csv", "per_frame.png",
@@ -147,8 +150,13 @@ def test_write_report_refuses_non_empty_unless_force(tmp_path, good, shifted):
     with pytest.raises(UtmrError, match="not empty"):
         write_report([good], out)
     assert (out / "mine.txt").read_text() == "keep me"
-    write_report([shifted], out, force=True)
-    assert not (out / "mine.txt").exists()
+    with pytest.raises(UtmrError, match="did not write it"):
+        write_report([shifted], out, force=True)
+    assert (out / "mine.txt").read_text() == "keep me"
+    (out / "mine.txt").unlink()
+    write_report([good, shifted], out)
+    write_report([shifted], out, force=True)  # its own earlier report, with run folders, is replaced
+    assert not (out / "good").exists()
     assert json.loads((out / "summary.json").read_text())["runs"][0]["label"] == "shifted"
 
 

@@ -67,8 +67,13 @@ def test_refuses_non_empty_output_unless_forced(kcl_scan, tmp_path):
     with pytest.raises(UtmrError, match="not empty"):
         convert_scan(kcl_scan, out, video=False)
     assert (out / "keep.txt").read_text() == "precious"
-    convert_scan(kcl_scan, out, video=False, force=True)
-    assert not (out / "keep.txt").exists() and (out / "manifest.json").exists()
+    with pytest.raises(UtmrError, match=r"did not write it"):
+        convert_scan(kcl_scan, out, video=False, force=True)
+    assert (out / "keep.txt").read_text() == "precious"
+    (out / "keep.txt").unlink()
+    convert_scan(kcl_scan, out, video=False)
+    convert_scan(kcl_scan, out, video=False, force=True)  # its own earlier output is replaced
+    assert (out / "manifest.json").exists()
     assert _leftovers(tmp_path) == []
 
 

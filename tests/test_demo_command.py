@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pydicom
 
+from utmr.atomic import OUTPUT_RECORD
 from utmr.cli import main
 from utmr.phantom import generate_phantom
 from utmr.points import check_matches_scan, load_points
@@ -19,7 +20,7 @@ def test_demo_writes_a_series_and_truth_that_read_back(tmp_path, capsys):
     assert main(["demo", "--out", str(out), "--frames", "3", "--seed", "2"]) == 0
     printed = capsys.readouterr().out
     assert str(out) in printed and "truth.json" in printed
-    assert sorted(p.name for p in out.iterdir()) == ["IM_0001", "IM_0002", "IM_0003", "truth.json"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "IM_0001", "IM_0002", "IM_0003", "truth.json"]
     scan = read_scan(out)
     truth = load_points(out / "truth.json")
     check_matches_scan(truth, scan)
@@ -46,8 +47,13 @@ def test_demo_refuses_a_non_empty_folder_without_force(tmp_path, capsys):
     error = capsys.readouterr().err
     assert "not empty" in error and str(out) in error and "--force" in error
     assert [p.name for p in out.iterdir()] == ["notes.txt"]
-    assert main(["demo", "--out", str(out), "--frames", "1", "--force"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["IM_0001", "truth.json"]
+    assert main(["demo", "--out", str(out), "--frames", "1", "--force"]) == 1  # not a folder utmr wrote
+    assert "did not write" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    (out / "notes.txt").unlink()
+    assert main(["demo", "--out", str(out), "--frames", "2"]) == 0
+    assert main(["demo", "--out", str(out), "--frames", "1", "--force"]) == 0  # its own earlier output
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "IM_0001", "truth.json"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left
 
 

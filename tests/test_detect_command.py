@@ -96,12 +96,41 @@ def test_seed_outside_the_vessel_is_reported_per_frame_not_raised(png_scan, pres
     (["--set", "edges.low_threshold=5000"], "5000 is above the maximum 1000"),
     (["--set", "nope.x=1"], "unknown stage 'nope'"),
     (["--seed", "12"], "--seed '12': expected X,Y"),
+    (["--seed", "1e999,3"], "--seed '1e999,3': coordinates must be finite"),
+    (["--seed", "nan,3"], "--seed 'nan,3': coordinates must be finite"),
+    (["--seed", "100,30"], "--seed (100, 30) lies outside the 100 x 120 frames of"),
+    (["--seed", "40,119.6"], "--seed (40, 119.6) lies outside the 100 x 120 frames of"),
 ])
 def test_bad_arguments_fail_with_one_line(png_scan, preset, tmp_path, capsys, args, message):
     out = tmp_path / "det.json"
     assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(out), *args]) == 1
     err = capsys.readouterr().err
     assert message in err and err.startswith("utmr detect: error:") and not out.exists()
+
+
+def test_a_preset_seed_outside_the_frames_names_the_preset(png_scan, tmp_path, capsys):
+    params = Params.defaults().replace(mask={"seed": [160.0, 230.0]})
+    preset = save_preset(params, tmp_path / "big.json")
+    out = tmp_path / "det.json"
+    assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "big.json: stages.mask.seed (160, 230) lies outside the 100 x 120 frames" in err and not out.exists()
+    assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(out), "--seed", "50,60"]) == 0
+    assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(tmp_path / "off.json"),
+                 "--set", "mask.enabled=false"]) == 0
+
+
+def test_file_system_errors_are_one_line_naming_the_path(png_scan, preset, tmp_path, capsys):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(folder), "--force"]) == 1
+    assert capsys.readouterr().err.strip() == f"utmr detect: error: {folder}: is a folder; give the name of a file to write"
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(blocker / "det.json")]) == 1
+    err = capsys.readouterr().err.split("\r")[-1]  # after the progress bar
+    assert err.strip() == (f"utmr detect: error: {blocker / 'det.json'}: cannot create its folder {blocker} "
+                           "(File exists)")
 
 
 def test_bad_preset_names_the_file(png_scan, tmp_path, capsys):

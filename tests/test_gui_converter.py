@@ -96,14 +96,18 @@ def test_asks_before_replacing_a_non_empty_output(page, qtbot, tmp_path, monkeyp
     page.outputEdit.setText(str(out))
     page.set_source(source)
     wait_idle(page, qtbot)
+    page.convert()  # a folder utmr did not write: refused without asking, never replaced
+    assert not asked and (out / "keep.txt").read_text() == "mine" and not page.busy()
+    assert "did not write it" in page.statusLabel.text()
+    (out / "keep.txt").unlink()
+    convert_scan(Scan.from_arrays(frames[:2], frame_interval_s=0.5), out, video=False)  # an earlier conversion
     page.convert()
-    assert asked and "not empty" in asked[0]
-    assert (out / "keep.txt").read_text() == "mine" and not page.busy()
-    assert "kept" in page.statusLabel.text()
+    assert asked and "earlier conversion" in asked[0]
+    assert "kept" in page.statusLabel.text() and len(list(out.glob("*.png"))) == 2
     monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
     page.convert()
     wait_idle(page, qtbot)
-    assert not (out / "keep.txt").exists() and (out / "manifest.json").is_file()
+    assert len(list(out.glob("*.png"))) == 3 and (out / "manifest.json").is_file()
 
 
 def test_cancel_leaves_nothing_behind(page, qtbot, kcl_series, tmp_path):

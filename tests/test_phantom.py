@@ -8,6 +8,7 @@ import pydicom
 import pytest
 from scipy.ndimage import distance_transform_edt, gaussian_filter, label
 
+from utmr.atomic import OUTPUT_RECORD
 from utmr.errors import UtmrError
 from utmr.phantom import SCENARIOS, PhantomConfig, generate_phantom, resolve_config, write_phantom
 from utmr.phantom.acquisition import KSpaceSampler
@@ -417,7 +418,7 @@ def test_write_phantom_dicom_headers_and_truth(tmp_path):
     phantom = generate_phantom("good_contrast", n_frames=3, seed=4)
     out = write_phantom(phantom, tmp_path / "series")
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["IM_0001", "IM_0002", "IM_0003", "truth.json"]
+    assert names == [OUTPUT_RECORD, "IM_0001", "IM_0002", "IM_0003", "truth.json"]
     datasets = [pydicom.dcmread(out / f"IM_000{i}") for i in (1, 2, 3)]
     first = datasets[0]
     assert first.file_meta.TransferSyntaxUID == pydicom.uid.ExplicitVRLittleEndian
@@ -469,6 +470,10 @@ def test_write_phantom_refuses_a_non_empty_folder_unless_forced(tmp_path):
     with pytest.raises(UtmrError, match="not empty"):
         write_phantom(phantom, out)
     assert (out / "keep.txt").read_text() == "mine"
+    with pytest.raises(UtmrError, match="did not write it"):
+        write_phantom(phantom, out, force=True)
+    (out / "keep.txt").unlink()
+    write_phantom(generate_phantom("good_contrast", n_frames=2), out)
     write_phantom(phantom, out, force=True)
-    assert sorted(p.name for p in out.iterdir()) == ["IM_0001", "truth.json"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "IM_0001", "truth.json"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

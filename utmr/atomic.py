@@ -2,7 +2,9 @@
 
 A file is written to a temporary name in the same folder, flushed and fsynced, then renamed
 over the target, so a crash or kill at any moment leaves either the old file or the new one,
-never a half-written one. Folders are built the same way (:func:`atomic_directory`).
+never a half-written one. Folders are built the same way (:func:`atomic_directory`); with
+``force`` such a folder replaces only an earlier one utmr built, never a folder holding files it
+did not write.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from utmr.errors import UtmrError
 
 
 def refuse_existing(path: str | os.PathLike, force: bool) -> None:
-    """Raise :class:`UtmrError` if ``path`` exists and ``force`` is false."""
+    """Raise :class:`UtmrError` if ``path`` is a folder, or exists and ``force`` is false."""
     p = Path(path)
+    if p.is_dir():
+        raise UtmrError(f"{p}: is a folder; give the name of a file to write")
     if p.exists() and not force:
         raise UtmrError(f"{p}: already exists; not overwriting (use --force to replace it)")
 
@@ -43,7 +47,10 @@ def _fsync_dir(folder: Path) -> None:
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary file, fsync, rename). Returns the path."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UtmrError(f"{target}: cannot create its folder {target.parent} ({error.strerror or error})") from None
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
@@ -70,32 +77,100 @@ def atomic_write_json(path: str | os.PathLike, document: Any) -> Path:
     return atomic_write_text(path, json.dumps(document, indent=2, ensure_ascii=False) + "\n")
 
 
+OUTPUT_RECORD = ".utmr-output.json"  # in every folder atomic_directory builds: what it holds
+
+
+def _contents(folder: Path) -> set[str]:
+    """Every file and folder under ``folder``, as paths relative to it (``/``-separated)."""
+    found = set()
+    for root, dirs, files in os.walk(folder):
+        base = Path(root).relative_to(folder)
+        found.update((base / name).as_posix() for name in dirs + files)
+    return found
+
+
+def _fsync_tree(folder: Path) -> None:
+    """Flush every file under ``folder`` to disk (whoever wrote it), then the folders."""
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            fd = os.open(Path(root) / name, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        _fsync_dir(Path(root))
+
+
+def _check_replaceable(target: Path) -> None:
+    """Raise :class:`UtmrError` unless the folder ``target`` is one utmr built and nobody has
+    added anything to since: only such a folder may be replaced with ``force``."""
+    record = target / OUTPUT_RECORD
+    try:
+        written = set(json.loads(record.read_text(encoding="utf-8"))["contents"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UtmrError(f"{target}: folder is not empty and utmr did not write it (no readable {OUTPUT_RECORD}); "
+                        "not replacing it even with --force: choose a new or empty folder") from None
+    foreign = sorted(_contents(target) - written - {OUTPUT_RECORD})
+    if foreign:
+        listed = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise UtmrError(f"{target}: holds files utmr did not write ({listed}); not replacing it even with "
+                        "--force: move them away or choose another folder")
+
+
+def check_folder_target(path: str | os.PathLike, force: bool) -> Path:
+    """The absolute path of a folder :func:`atomic_directory` may build at ``path``; raises
+    :class:`UtmrError` when it would refuse (see there), so a command can say so before long
+    work."""
+    target = Path(path).resolve()
+    if target.exists() and not target.is_dir():
+        raise UtmrError(f"{target}: exists and is not a folder")
+    here = Path.cwd().resolve()
+    if target == here or target in here.parents:
+        raise UtmrError(f"{target}: is the current folder or holds it; choose a folder beside or below it")
+    if target.is_dir() and any(target.iterdir()):
+        if not force:
+            raise UtmrError(f"{target}: folder is not empty; not overwriting (use --force to replace it)")
+        _check_replaceable(target)
+    return target
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike, force: bool = False) -> Iterator[Path]:
     """Build a folder under a temporary name beside ``path`` and rename it into place on success.
 
-    Yields the temporary folder to fill. If the block raises (or is interrupted), the temporary
-    folder is removed and ``path`` is untouched. An existing non-empty ``path`` is refused unless
-    ``force``; with ``force`` it is replaced only after the new folder is complete.
+    Yields the temporary folder to fill (files written into it by any means are fsynced before
+    the rename). If the block raises (or is interrupted), or the final rename fails, the
+    temporary folder is removed and ``path`` is untouched. The finished folder records what it
+    holds (:data:`OUTPUT_RECORD`, a hidden file). An existing non-empty
+    ``path`` is refused unless ``force``, and even then unless it is such a record-holding
+    folder with nothing added to it: utmr never deletes files it did not write. The current
+    folder, or one holding it, is refused.
     """
-    target = Path(path)
-    if target.exists() and not target.is_dir():
-        raise UtmrError(f"{target}: exists and is not a folder")
-    if target.is_dir() and any(target.iterdir()) and not force:
-        raise UtmrError(f"{target}: folder is not empty; not overwriting (use --force to replace it)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+    target = check_folder_target(path, force)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+    except OSError as error:
+        raise UtmrError(f"{target}: cannot create a folder there ({error.strerror or error})") from None
     tmp.chmod(0o777 & ~_umask())
+    old = None
     try:
         yield tmp
+        _fsync_tree(tmp)
+        atomic_write_json(tmp / OUTPUT_RECORD, {"format": "utmr.output", "version": 1,
+                                                "contents": sorted(_contents(tmp))})
+        if target.exists():
+            if any(target.iterdir()):
+                _check_replaceable(target)
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            os.replace(target, old)
+        os.replace(tmp, target)
     except BaseException:
+        if old is not None and not target.exists():
+            os.replace(old, target)
+            old = None
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = None
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
-        os.replace(target, old)
-    os.replace(tmp, target)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     _fsync_dir(target.parent)

@@ -1,8 +1,9 @@
 """The ``utmr`` command line: one sub-command per module in :mod:`utmr.commands`.
 
 Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
-``run(args) -> int``. A :class:`~utmr.errors.UtmrError` becomes a short message on standard
-error and exit status 1. ``utmr`` with no command opens the workbench on the built-in phantom.
+``run(args) -> int``. A :class:`~utmr.errors.UtmrError`, or an ``OSError`` from the file
+system (named with its path), becomes a short message on standard error and exit status 1.
+``utmr`` with no command opens the workbench on the built-in phantom.
 """
 
 from __future__ import annotations
@@ -55,6 +56,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except UtmrError as error:
         print(f"utmr {args.command}: error: {error}", file=sys.stderr)
+        return 1
+    except OSError as error:  # the file system refused: name the path, no traceback
+        path = error.filename2 or error.filename  # a rename's target, else the file at fault
+        where = f"{path}: " if path else ""
+        print(f"utmr {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"utmr {args.command}: interrupted; nothing half-written was left behind", file=sys.stderr)

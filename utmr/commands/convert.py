@@ -37,13 +37,12 @@ def run(args) -> int:
 
     from tqdm import tqdm
 
-    from utmr.atomic import refuse_existing
+    from utmr.atomic import check_folder_target
     from utmr.convert import convert_scan
     from utmr.scan import read_scan
 
     out = Path(args.out_dir)
-    if out.is_dir() and any(out.iterdir()):
-        refuse_existing(out, args.force)
+    check_folder_target(out, args.force)
     window = parse_window(args.window) if args.window else None
     with tqdm(desc="reading", unit="file", file=sys.stderr, leave=False, disable=None) as bar:
         def reading(done, total):

@@ -17,15 +17,13 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from utmr.atomic import check_folder_target
     from utmr.errors import UtmrError
     from utmr.phantom import generate_phantom, write_phantom
     from utmr.phantom.dicom import TRUTH_NAME
 
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UtmrError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not args.force:
-        raise UtmrError(f"{out}: folder is not empty; not overwriting (use --force to replace it)")
+    check_folder_target(out, args.force)
     if args.frames is not None and args.frames < 1:
         raise UtmrError(f"--frames {args.frames}: must be at least 1")
     phantom = generate_phantom(args.scenario, seed=args.seed, n_frames=args.frames)

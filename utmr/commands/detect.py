@@ -9,6 +9,7 @@ holds the markers as ``points`` and also ``confidence``, ``tip``, ``spline``,
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 HELP = "run the processing chain over every frame of a scan and write a detections points file"
@@ -25,9 +26,30 @@ def parse_seed(text: str) -> tuple[float, float]:
         x, y = float(parts[0]), float(parts[1])
     except ValueError:
         raise UtmrError(f"--seed {text!r}: expected X,Y in pixels, e.g. --seed 160,200") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise UtmrError(f"--seed {text!r}: coordinates must be finite numbers of pixels")
     if not (x >= 0 and y >= 0):
         raise UtmrError(f"--seed {text!r}: coordinates must be zero or positive")
     return x, y
+
+
+def check_seed(seed, params, params_path: str, scan) -> None:
+    """:class:`UtmrError` when the seed the chain would use (``seed``, from ``--seed``, else
+    the preset's ``stages.mask.seed``) lies outside the scan's frames: every fill would fail."""
+    from utmr.errors import UtmrError
+    from utmr.pipeline.vessel_mask import MaskError, seed_pixel
+
+    where = "--seed"
+    if seed is None:
+        seed, where = params["mask"]["seed"], f"{params_path}: stages.mask.seed"
+    if seed is None or not params.enabled("mask"):
+        return
+    try:
+        seed_pixel(seed, scan.shape)
+    except MaskError:
+        rows, cols = scan.shape
+        raise UtmrError(f"{where} ({seed[0]:g}, {seed[1]:g}) lies outside the {cols} x {rows} frames of "
+                        f"{scan.name}; give a seed inside the lumen with --seed X,Y") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if series is not None and series.isdigit():
         series = int(series)
     scan = read_scan(args.scan, series=series)
+    check_seed(seed, params, args.params, scan)
     with tqdm(total=scan.n_frames, unit="frame", desc="detect", file=sys.stderr, leave=False) as bar:
         points = detect_scan(scan, params, seed_xy=seed, progress=lambda done, total: bar.update(1))
     path = save_points(points, args.out, force=args.force)

@@ -20,7 +20,9 @@ from pathlib import Path
 from PyQt5 import uic
 from PyQt5.QtWidgets import QTableWidgetItem, QWidget
 
+from utmr.atomic import check_folder_target
 from utmr.convert import convert_scan
+from utmr.errors import UtmrError
 from utmr.gui import dialogs
 from utmr.gui.session import Session
 from utmr.gui.settings import Settings
@@ -205,8 +207,14 @@ class ConverterPage(QWidget):
             return
         force = False
         if out.is_dir() and any(out.iterdir()):
+            try:
+                check_folder_target(out, force=True)
+            except UtmrError as error:
+                self._status(f"Not converted: {error}", error=True)
+                self.log(f"not converted: {error}")
+                return
             if not dialogs.confirm(self, "Replace the output folder?",
-                                   f"{out} is not empty. Replace everything in it with the converted scan?"):
+                                   f"{out} holds an earlier conversion. Replace it with this one?"):
                 self._status("Not converted: the output folder was kept as it was.")
                 return
             force = True

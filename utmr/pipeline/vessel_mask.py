@@ -27,13 +27,14 @@ class MaskError(ValueError):
     """The flood fill did not give a vessel mask; the message says why."""
 
 
-def _pixel(seed_xy, shape) -> tuple[int, int]:
+def seed_pixel(seed_xy, shape) -> tuple[int, int]:
+    """The pixel ``(col, row)`` holding the seed ``seed_xy`` ([x, y] px, pixel centres at whole
+    numbers) in a frame of ``shape`` (rows, cols); :class:`MaskError` if it lies outside."""
     x, y = float(seed_xy[0]), float(seed_xy[1])
-    col, row = int(np.floor(x + 0.5)), int(np.floor(y + 0.5))
     rows, cols = shape
-    if not (0 <= col < cols and 0 <= row < rows):
+    if not (-0.5 <= x < cols - 0.5 and -0.5 <= y < rows - 0.5):
         raise MaskError(f"seed ({x:g}, {y:g}) is outside the {cols} x {rows} frame")
-    return col, row
+    return int(np.floor(x + 0.5)), int(np.floor(y + 0.5))
 
 
 def _filled(box: np.ndarray) -> np.ndarray:
@@ -175,7 +176,7 @@ def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolera
         raise ValueError(f"flood_fill_mask needs a 2-D uint8 image, got {image.dtype} {image.shape}")
     if connectivity not in (4, 8):
         raise ValueError(f"connectivity must be 4 or 8, got {connectivity}")
-    col, row = _pixel(seed_xy, image.shape)
+    col, row = seed_pixel(seed_xy, image.shape)
     if edge_map and image[row, col] != 0:
         raise MaskError(f"seed ({seed_xy[0]:g}, {seed_xy[1]:g}) lies on the contour, not inside it")
     rows, cols = image.shape
