@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from utmr.pipeline.vessel_mask import (MaskError, _closed, apply_mask, auto_seed, close_region, fill_holes,
+from utmr.pipeline.vessel_mask import (MaskError, _closed, _grown_box, apply_mask, auto_seed, fill_holes,
                                       flood_fill_mask)
 
 
@@ -150,7 +150,11 @@ def test_closing_on_the_bounding_box_equals_closing_the_whole_frame(size):
     region[0:40, 30:50] = 1
     region[rng.integers(0, 70, 40), rng.integers(20, 60, 40)] = 1
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-    assert np.array_equal(close_region(region, size), cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel))
+    # what flood_fill_mask does: close the region's bounding box grown by the kernel size
+    x0, y0, x1, y1 = _grown_box(cv2.boundingRect(region), size, region.shape)
+    closed = np.zeros_like(region)
+    closed[y0:y1, x0:x1] = _closed(region[y0:y1, x0:x1], size)
+    assert np.array_equal(closed, cv2.morphologyEx(region, cv2.MORPH_CLOSE, kernel))
 
 
 

@@ -58,19 +58,6 @@ def fill_holes(region: np.ndarray) -> np.ndarray:
     return out
 
 
-def close_region(region: np.ndarray, size: int) -> np.ndarray:
-    """Morphological closing of a 0/1 uint8 region with a ``size`` px ellipse, computed on the
-    region's bounding box grown by the kernel size: the same result as on the whole frame (with
-    OpenCV's default border, the frame's edge neither adds nor removes region), less work."""
-    x, y, w, h = cv2.boundingRect(region)
-    if w == 0:
-        return region
-    x0, y0, x1, y1 = _grown_box((x, y, w, h), size, region.shape)
-    out = np.zeros_like(region)
-    out[y0:y1, x0:x1] = _closed(region[y0:y1, x0:x1], size)
-    return out
-
-
 def _grown_box(rect, margin: int, shape) -> tuple[int, int, int, int]:
     """``rect`` (x, y, w, h) grown by ``margin`` px on every side and clipped to ``shape``, as
     (x0, y0, x1, y1), ends excluded."""
