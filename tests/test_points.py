@@ -172,7 +172,17 @@ REFUSALS = [
     ((("frames", 3, "points", 1), [True, 2.0]), "frames[3].points[1]: expected [x, y] numbers"),
     ((("frames", 3, "points", 1), {"x": 1, "y": 2}), "frames[3].points[1]: expected [x, y] numbers"),
     ((("frames", 2, "status"), "done"), "frames[2].status: expected 'unlabelled'"),
+    ((("frames", 3, "points", 1), [1e9, 1.0]), "frames[3].points[1]: [1e+09, 1] lies outside the 192 x 132 image"),
+    ((("frames", 3, "points", 2), [-1.01, 4.0]), "frames[3].points[2]: [-1.01, 4] lies outside"),
+    ((("frames", 0, "points", 0), [10.0, 132.01]), "frames[0].points[0]: [10, 132.01] lies outside"),
 ]
+
+
+def test_points_up_to_half_a_pixel_beyond_the_edge_pixels_are_kept(tmp_path):
+    doc = copy.deepcopy(EXAMPLE)
+    doc["frames"][3]["points"] = [[-1.0, -1.0], [192.0, 132.0], [-0.5, 131.5]]
+    assert load_points(write_doc(tmp_path / "truth.json", doc)).frames[3].points.tolist() == [
+        [-1.0, -1.0], [192.0, 132.0], [-0.5, 131.5]]
 
 
 @pytest.mark.parametrize("change, message", REFUSALS)

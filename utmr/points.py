@@ -147,7 +147,18 @@ def _parse_points(value: Any, source: str, where: str) -> np.ndarray:
     return np.array(value, dtype=np.float64)
 
 
-def _parse_frame(doc: Any, index: int, kind: str, source: str) -> FramePoints:
+def _check_inside(points: np.ndarray, size: tuple[int, int], source: str, where: str) -> None:
+    """Refuse a point off the ``size`` (width, height) image: x must lie within -1 .. width and
+    y within -1 .. height (the pixels' area, -0.5 .. width - 0.5, grown by half a pixel)."""
+    width, height = size
+    outside = ~((points[:, 0] >= -1.0) & (points[:, 0] <= width) & (points[:, 1] >= -1.0) & (points[:, 1] <= height))
+    if outside.any():
+        j = int(np.flatnonzero(outside)[0])
+        raise _fail(source, f"{where}[{j}]", f"[{points[j, 0]:g}, {points[j, 1]:g}] lies outside the {width} x "
+                    f"{height} image (x must lie within -1 .. {width}, y within -1 .. {height})")
+
+
+def _parse_frame(doc: Any, index: int, kind: str, source: str, size: tuple[int, int]) -> FramePoints:
     where = f"frames[{index}]"
     if not isinstance(doc, dict):
         raise _fail(source, where, f"expected an object, found {_brief(doc)}")
@@ -165,6 +176,7 @@ def _parse_frame(doc: Any, index: int, kind: str, source: str) -> FramePoints:
     if "points" not in doc:
         raise _fail(source, f"{where}.points", "missing")
     points = _parse_points(doc["points"], source, f"{where}.points")
+    _check_inside(points, size, source, f"{where}.points")
     status = doc.get("status")
     if status is not None:
         if status != UNLABELLED:
@@ -213,7 +225,7 @@ def points_from_dict(doc: Any, source: str = "<memory>") -> PointsFile:
     frames_doc = doc.get("frames")
     if not isinstance(frames_doc, list):
         raise _fail(source, "frames", f"expected a list of frames, found {_brief(frames_doc)}")
-    frames = [_parse_frame(f, i, kind, source) for i, f in enumerate(frames_doc)]
+    frames = [_parse_frame(f, i, kind, source, (size[0], size[1])) for i, f in enumerate(frames_doc)]
     extra = {k: v for k, v in doc.items() if k not in _TOP_KEYS}
     return PointsFile(
         kind=kind,
