@@ -259,17 +259,17 @@ def robust_centre_and_spread(values: np.ndarray, where: np.ndarray | None, *, fl
 
 def _median(v: np.ndarray):
     """``np.median`` of a 1-D float32 or float64 array of finite values (the same number, in
-    ``v``'s type, up to the sign of a zero; NaN if empty), from a partition around the middle
-    only (without ``np.median``'s NaN check). The partition is asked for two positions, which
-    numpy does faster than for one."""
+    ``v``'s type, up to the sign of a zero; NaN if empty), read off ``cv2.sort`` (without
+    ``np.median``'s NaN check; sorting a few thousand values in OpenCV takes about half the time
+    of numpy's partition around the middle)."""
     half = v.size // 2
-    if v.size % 2:
-        return np.partition(v, (half, half))[half]
     if v.size == 0:
         return np.mean(v)
-    low, high = np.partition(v, (half - 1, half))[half - 1:half + 1]
+    ordered = cv2.sort(v.reshape(1, -1), cv2.SORT_EVERY_ROW | cv2.SORT_ASCENDING)[0]
+    if v.size % 2:
+        return ordered[half]
     # the mean of the two as np.mean takes it (its sum starts at +0)
-    return (low + high + 0.0) / 2
+    return (ordered[half - 1] + ordered[half] + 0.0) / 2
 
 
 def _grown_lumen(mask: np.ndarray, image: np.ndarray, window: tuple[slice, slice], steps: int,

@@ -311,10 +311,10 @@ def _screened(img: np.ndarray, group: list[_Template], threshold: float, stats: 
     reach = (bound >= np.float32(threshold - screen.spread - SCREEN_SLACK)).view(np.uint8)
     if threshold <= 0.0:  # flat windows correlate 0, which reaches such a threshold whatever the bound
         reach |= flat.view(np.uint8)
-    maps = [np.full((rows, cols), -np.inf, np.float32) for _ in group]
+    maps = np.full((len(group), rows, cols), -np.inf, np.float32)
     xs, ys = _nonzero_xy(reach)
     if not len(xs):
-        return maps
+        return list(maps)
     values = _exact(img, var, flat, screen, xs, ys, th, tw)
     high = values.max(axis=1) >= threshold
     if high.any():  # the neighbours of pixels at or above the threshold, for the peaks' parabolas
@@ -324,9 +324,8 @@ def _screened(img: np.ndarray, group: list[_Template], threshold: float, stats: 
         if len(more_x):
             xs, ys = np.concatenate([xs, more_x]), np.concatenate([ys, more_y])
             values = np.concatenate([values, _exact(img, var, flat, screen, more_x, more_y, th, tw)])
-    for k, r in enumerate(maps):
-        r[ys, xs] = values[:, k]
-    return maps
+    maps[:, ys, xs] = values.T
+    return list(maps)
 
 
 def _nonzero_xy(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -343,11 +342,19 @@ def _exact(img: np.ndarray, var: np.ndarray, flat: np.ndarray, screen: _Screen, 
     """(n, k) correlations of the screened templates with the ``th`` x ``tw`` windows of
     ``img`` whose top-left corners are (xs, ys), as :func:`_ncc` gives them (0 on flat
     windows)."""
-    offsets = (np.arange(th)[:, None] * img.shape[1] + np.arange(tw)[None, :]).ravel()
-    windows = np.take(img.ravel(), (ys * img.shape[1] + xs)[:, None] + offsets)
+    windows = np.take(img.ravel(), (ys * img.shape[1] + xs)[:, None] + _window_offsets(th, tw, img.shape[1]))
     values = (windows @ screen.tz) / np.sqrt(var[ys, xs][:, None] * screen.scale[None, :])
     values[flat[ys, xs]] = 0.0
     return values
+
+
+@functools.lru_cache(maxsize=16)
+def _window_offsets(th: int, tw: int, width: int) -> np.ndarray:
+    """Flat index offsets (th * tw,) of a ``th`` x ``tw`` window's pixels, row by row, from
+    its top-left pixel in an image ``width`` px wide (cached; read-only)."""
+    offsets = (np.arange(th)[:, None] * width + np.arange(tw)[None, :]).ravel()
+    offsets.flags.writeable = False
+    return offsets
 
 
 def match_templates(
