@@ -308,6 +308,20 @@ def test_write_report_asks_before_replacing(qtbot, page, phantom, tmp_path, monk
     assert (out / "per_frame.png").exists()
 
 
+def test_write_report_never_replaces_a_folder_utmr_did_not_write(qtbot, page, phantom, tmp_path, monkeypatch):
+    _, truth = phantom
+    page.add_detections(_shifted(truth), "shifted")
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "chapter1.docx").write_text("years of work")
+    asked, errors = [], []
+    monkeypatch.setattr(dialogs, "confirm", lambda parent, title, text: asked.append(text) or True)
+    monkeypatch.setattr(dialogs, "error", lambda parent, title, text: errors.append(text))
+    assert page.write_report(mine) is None
+    assert not asked and errors and "did not write it" in errors[0]
+    assert [p.name for p in mine.iterdir()] == ["chapter1.docx"]
+
+
 def test_page_without_a_matching_scan_draws_on_a_blank_frame(qtbot, phantom, errors):
     _, truth = phantom
     widget = ComparePage()
@@ -368,3 +382,19 @@ def test_run_chain_with_the_phantom_preset(qtbot, page, phantom):
     assert _cell(page, 0, "recall\n%").data(Qt.UserRole) == pytest.approx(expected.totals.recall)
     assert _cell(page, 0, "mean\n(mm)").text() == f"{expected.error.mean_mm:.2f}"
     assert expected.totals.n_correct > 0
+
+
+def test_every_column_is_as_wide_as_its_text(qtbot, page, phantom, screenshot_dir):
+    _, truth = phantom
+    page.add_detections(_shifted(truth), "shifted")
+    page.add_detections(_noisy(truth), "noisy")
+    page.show()
+    qtbot.waitExposed(page)
+    table, header = page.summaryTable, page.summaryTable.horizontalHeader()
+    for column in range(len(COLUMNS)):
+        wanted = max(table.sizeHintForColumn(column), header.sectionSizeHint(column))
+        assert header.sectionSize(column) >= wanted, COLUMNS[column]
+    table.horizontalScrollBar().setValue(table.horizontalScrollBar().maximum())
+    last = len(COLUMNS) - 1
+    assert header.sectionViewportPosition(last) + header.sectionSize(last) <= table.viewport().width()
+    page.grab().save(str(screenshot_dir / "compare_page_tests_columns.png"))

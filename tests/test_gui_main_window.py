@@ -13,6 +13,7 @@ from utmr.gui.main_window import PAGES, MainWindow, PageEntry, PlaceholderPage, 
 from utmr.gui.session import Session
 from utmr.gui.settings import MAX_RECENT, Settings
 from utmr.phantom import generate_phantom
+from utmr.resources import preset_path
 
 WAIT_MS = 30_000
 
@@ -166,6 +167,78 @@ def test_workbench_starts_on_the_phantom_with_its_preset(qtbot, settings, monkey
     assert live.live is not None and live.live.truth.n_frames == window.session.scan.n_frames
     assert "phantom's own truth" in live.truthLabel.text()
     close(window, monkeypatch)
+
+
+def test_each_scan_opened_gets_a_preset_that_fits_it(qtbot, settings, kcl_series, tmp_path, monkeypatch,
+                                                     screenshot_dir):
+    from utmr.convert import convert_scan
+
+    window = create_window(kcl_series, None, settings=settings)  # fresh settings: no last preset
+    qtbot.waitUntil(lambda: not window.reading(), timeout=60_000)
+    player = window.page("player")
+    assert window.session.preset_path == preset_path("kcl") and not window.session.modified
+    assert "chose the shipped preset kcl, made for 320 x 320 frames" in window.message()
+    assert "chose the shipped preset kcl" in player.presetLabel.text()
+    assert settings.last_preset() == str(preset_path("kcl").resolve())
+    folder = tmp_path / "phantom_pngs"
+    convert_scan(small_phantom(), folder, video=False)
+    window.open_scan(folder)  # the last preset, kcl, has its seed outside the 132 x 192 phantom
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert window.session.preset_path == preset_path("phantom")
+    assert "the parameters kcl do not fit (the flood-fill seed (160, 230) lies outside the 132 x 192 frame)" \
+        in window.message()
+    assert window.messageLabel.toolTip() == window.message()  # the whole text, however it is cut
+    qtbot.wait(50)
+    window.grab().save(str(screenshot_dir / "preset_chosen_for_scan.png"))
+    assert player.load_preset_file(preset_path("kcl"))  # asked for by name: used, and said not to fit
+    assert "Do not fit this scan: the flood-fill seed (160, 230) lies outside" in player.presetLabel.text()
+    assert player.presetLabel.isVisible()
+    qtbot.wait(50)
+    window.grab().save(str(screenshot_dir / "preset_does_not_fit.png"))
+    window.actionOpenPhantom.trigger()  # the built-in phantom always comes with its own preset
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert window.session.preset_path == preset_path("phantom")
+    assert "Do not fit" not in player.presetLabel.text()
+    close(window, monkeypatch)
+
+
+def test_unsaved_parameters_that_do_not_fit_are_asked_about(window, qtbot, tmp_path, monkeypatch):
+    from utmr.convert import convert_scan
+
+    player = window.page("player")
+    player.load_preset_file(preset_path("kcl"))
+    player.panel.set_value("edges.low_threshold", 60.0)
+    folder = tmp_path / "phantom_pngs"
+    convert_scan(small_phantom(), folder, video=False)
+    asked = []
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: asked.append(a[2]) or dialogs.CANCEL)
+    window.open_scan(folder)
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert asked and "switching to the parameters phantom" in asked[0]
+    assert window.session.preset_name == "kcl" and window.session.modified  # Cancel: kept as they were
+    assert "kept the parameters kcl * although the flood-fill seed (160, 230) lies outside" in window.message()
+    assert "Do not fit this scan" in player.presetLabel.text()
+
+
+def test_a_named_preset_is_used_for_the_first_scan_whatever_it_fits(qtbot, settings, kcl_series, monkeypatch):
+    window = create_window(kcl_series, preset_path("phantom"), settings=settings)
+    qtbot.waitUntil(lambda: not window.reading(), timeout=60_000)
+    assert window.session.preset_path == preset_path("phantom")
+    text = window.page("player").presetLabel.text()
+    assert "Do not fit this scan: it was made for 132 x 192 frames, not 320 x 320" in text
+    close(window, monkeypatch)
+
+
+def test_status_messages_never_run_into_the_permanent_labels(window, qtbot):
+    long = "Labels saved to /a/rather/long/folder/name/labels.truth.json; every change is saved there now. " * 3
+    window.session.say(long)
+    window.session.set_scan(small_phantom())
+    qtbot.wait(20)
+    label = window.messageLabel
+    right = label.mapTo(window, label.rect().topRight()).x()
+    first = min(w.mapTo(window, w.rect().topLeft()).x() for w in (window.scanStatus, window.frameStatus))
+    assert right < first
+    assert label.text().endswith("…") and label.toolTip() == long and window.message() == long
 
 
 def test_labeller_and_comparison_pages_follow_the_session_scan(window, qtbot, screenshot_dir):

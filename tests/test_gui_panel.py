@@ -4,10 +4,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from PyQt5.QtCore import Qt
-from PyQt5.QtWidgets import QCheckBox, QComboBox
+from PyQt5.QtCore import QEvent, QPoint, QPointF, Qt
+from PyQt5.QtGui import QMouseEvent
+from PyQt5.QtWidgets import QApplication, QCheckBox, QComboBox
 
-from utmr.gui.parameter_panel import EDITORS, ParameterPanel, decimals_for
+from utmr.gui.parameter_panel import EDITORS, ParameterPanel, decimals_for, held_in_order
 from utmr.gui.presets import store_template
 from utmr.pipeline.params import Params
 from utmr.pipeline.schema import KINDS, SCHEMA, MorphOp, Param
@@ -83,15 +84,67 @@ def test_stage_switch_from_the_keyboard(panel, qtbot):
     assert not panel.groups["edges"].content.isEnabled()
 
 
-def test_a_refused_edit_is_undone_and_explained(panel):
+def test_a_value_pushed_past_its_partner_stops_at_it(panel):
     slider = panel.editors["edges.low_threshold"].slider
-    slider.setValue(500.0)  # above the high threshold 90: the schema refuses the order
-    assert panel.edits == []
-    assert panel.editors["edges.low_threshold"].value() == 30.0
-    assert "must not exceed" in panel.groups["edges"].error_label.text()
+    slider.setValue(500.0)  # above the high threshold 90: held at it, not refused
+    assert panel.edits[-1].get("edges.low_threshold") == 90.0
+    assert panel.editors["edges.low_threshold"].value() == 90.0
+    label = panel.groups["edges"].error_label
+    assert "low_threshold stops at 90" in label.text() and "#d04040" not in label.styleSheet()
     slider.setValue(40.0)
     assert panel.edits[-1].get("edges.low_threshold") == 40.0
-    assert panel.groups["edges"].error_label.text() == ""
+    assert label.text() == "" and label.isHidden()
+
+
+def test_a_refused_edit_names_the_value_kept(panel, monkeypatch):
+    from utmr.gui import parameter_panel
+
+    monkeypatch.setattr(parameter_panel, "held_in_order", lambda stage, name, value, values: (value, None))
+    panel.editors["edges.low_threshold"].slider.setValue(500.0)  # nothing holds it: refused
+    assert panel.edits == [] and panel.editors["edges.low_threshold"].value() == 30.0
+    text = panel.groups["edges"].error_label.text()
+    assert "must not exceed" in text and text.endswith("low_threshold stays 30")
+
+
+def test_held_in_order_keeps_strict_groups_a_step_apart():
+    stage = next(s for s in SCHEMA if s.strict_order and s.ordered)
+    low, high = stage.ordered[0][:2]
+    values = Params.defaults()[stage.name]
+    step = next(p for p in stage.params if p.name == high).step
+    value, note = held_in_order(stage, high, values[low] - 5, values)
+    assert value == pytest.approx(values[low] + step) and note.startswith(f"{high} stops at")
+    assert held_in_order(stage, high, values[high], values) == (values[high], None)
+
+
+def drag(qtbot, slider, to_x, steps=12):
+    """Press on the slider's handle, move to ``to_x`` (widget px) in steps, release: a real drag."""
+    groove = slider.rect()
+    span = (slider.value() - slider.minimum()) / (slider.maximum() - slider.minimum())
+    start = QPoint(int(groove.left() + 8 + span * (groove.width() - 16)), groove.center().y())
+    qtbot.mousePress(slider, Qt.LeftButton, pos=start)
+    for i in range(1, steps + 1):  # QTest's mouseMove carries no button: send the moves
+        at = QPoint(start.x() + (to_x - start.x()) * i // steps, start.y())
+        QApplication.sendEvent(slider, QMouseEvent(QEvent.MouseMove, QPointF(at), Qt.NoButton, Qt.LeftButton,
+                                                   Qt.NoModifier))
+    qtbot.mouseRelease(slider, Qt.LeftButton, pos=QPoint(to_x, start.y()))
+
+
+def test_dragging_the_low_threshold_past_the_high_one_holds_it_there(panel, qtbot, screenshot_dir):
+    panel.resize(420, 900)
+    panel.show()
+    panel.expand("edges")
+    qtbot.waitExposed(panel)
+    editor = panel.editors["edges.low_threshold"]
+    inner = editor.slider._slider
+    drag(qtbot, inner, inner.width() - 4)  # far past the high threshold 90
+    label = panel.groups["edges"].error_label
+    assert editor.value() == 90.0 and panel.params.get("edges.low_threshold") == 90.0
+    assert "stops at 90" in label.text() and "#d04040" not in label.styleSheet()
+    assert "must not exceed" not in label.text()
+    panel.grab().save(str(screenshot_dir / "panel_drag_held.png"))
+    drag(qtbot, inner, inner.width() // 20)  # back below it: a valid value, the note goes
+    assert editor.value() < 90.0 and panel.params.get("edges.low_threshold") == editor.value()
+    assert label.isHidden() and label.text() == ""
 
 
 def test_point_editor_shows_the_seed_and_goes_back_to_auto(panel):

@@ -12,12 +12,15 @@ from PyQt5.QtCore import QEvent, QObject, QPoint, Qt
 from utmr.compare import score_run
 from utmr.gui import dialogs
 from utmr.gui.app import PHANTOM_TRUTH_LABEL, phantom_preset
+from utmr.gui.dialogs import save_file as real_save_file
 from utmr.gui.live_score import STATUS_LAYER, percent_text
 from utmr.gui.latest import ChainReply
 from utmr.gui.main_window import MainWindow
+from utmr.gui.overlay import reason_summary
 from utmr.gui.settings import Settings
 from utmr.phantom import generate_phantom
 from utmr.pipeline import detect_scan
+from utmr.pipeline.params import load_preset
 from utmr.pipeline.result import IMAGE_NAMES
 from utmr.points import check_matches_scan, load_points
 from utmr.resources import preset_path
@@ -509,3 +512,70 @@ def test_the_page_builds_missing_priors_only_while_paused(player, qtbot):
     assert player.playback.playing and player.prior_source() is None  # skipped frames stay skipped
     qtbot.mouseClick(player.playButton, Qt.LeftButton)
     assert player.prior_source() is not None
+
+
+def test_save_as_without_the_suffix_asks_before_replacing(player, window, tmp_path, monkeypatch):
+    existing = tmp_path / "mypreset.json"
+    existing.write_text("mine\n")
+    monkeypatch.setattr(dialogs, "save_file", real_save_file)
+    monkeypatch.setattr(dialogs, "save_name", lambda *a: (str(tmp_path / "mypreset"), "Presets (*.json)"))
+    asked = []
+    monkeypatch.setattr(dialogs, "confirm", lambda parent, title, text: asked.append(text) or False)
+    player.panel.set_value("edges.high_threshold", 120.0)
+    window.actionSaveParamsAs.trigger()
+    assert asked == [f"{existing} already exists. Replace it?"]
+    assert existing.read_text() == "mine\n" and window.session.modified  # No: untouched, nothing saved
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
+    window.actionSaveParamsAs.trigger()
+    assert load_preset(existing) == window.session.params and window.session.preset_path == existing
+    monkeypatch.setattr(dialogs, "save_name", lambda *a: (str(tmp_path / "fresh"), "Presets (*.json)"))
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: pytest.fail("asked about a new file"))
+    assert player.save_preset_as() and (tmp_path / "fresh.json").is_file()
+
+
+def test_export_without_the_suffix_asks_before_replacing(player, tmp_path, monkeypatch):
+    existing = tmp_path / "clip.mp4"
+    existing.write_bytes(b"old")
+    monkeypatch.setattr(dialogs, "save_file", real_save_file)
+    monkeypatch.setattr(dialogs, "save_name", lambda *a: (str(tmp_path / "clip"), "MP4 video (*.mp4)"))
+    monkeypatch.setattr(dialogs, "confirm", lambda *a: False)
+    player.export_video()
+    assert player.job is None and existing.read_bytes() == b"old"
+    monkeypatch.setattr(dialogs, "save_name", lambda *a: (str(tmp_path / "detections"), "Points files (*.json)"))
+    (tmp_path / "detections.json").write_text("keep\n")
+    player.detect_all()
+    assert player.job is None and (tmp_path / "detections.json").read_text() == "keep\n"
+
+
+def test_the_spectrum_has_no_image_marks_and_a_plain_frequency_axis(scored_player, window, qtbot, screenshot_dir):
+    player = scored_player
+    assert player.processedView.layer_items(STATUS_LAYER) and player.processedView.layer_items("seed")
+    player.set_stage("spectrum")
+    settle(player, qtbot)
+    view = player.processedView
+    assert not view.layer_items(STATUS_LAYER) and not view.layer_items("seed") and not view.layer_items("markers")
+    assert player.originalView.layer_items("seed")  # the original frame keeps its seed
+    player.live_score.statuses_changed.emit(player.live_score.point_status)  # a later score: still none
+    assert not view.layer_items(STATUS_LAYER)
+    axis = player.plotView.getAxis("bottom")
+    assert axis.autoSIPrefixScale == 1.0 and "x0.001" not in axis.labelString()
+    ticks = [float(t) for t in axis.tickStrings([-0.4, 0.0, 0.4], axis.autoSIPrefixScale, 0.2)]
+    assert ticks == [-0.4, 0.0, 0.4]  # cycles/px, not milli-cycles
+    window.grab().save(str(screenshot_dir / "player_spectrum.png"))
+    player.set_stage("overlay")
+    settle(player, qtbot)
+    assert view.layer_items(STATUS_LAYER)
+
+
+def test_a_long_reason_is_readable_whole(player, window, qtbot, screenshot_dir):
+    assert player.load_preset_file(preset_path("kcl"))  # its seed lies outside the phantom
+    settle(player, qtbot)
+    why = reason_summary(player.reply.result.reasons)
+    assert "outside" in why and len(why) > 150
+    label, scroll = player.resultLabel, player.resultScroll
+    assert label.toolTip() == why and why in label.text()
+    assert scroll.widget() is label and label.height() >= label.heightForWidth(label.width())  # laid out whole
+    assert scroll.height() == player.timingLabel.height()  # a fixed height: the views do not jump
+    scroll.verticalScrollBar().setValue(scroll.verticalScrollBar().maximum())
+    qtbot.wait(20)
+    window.grab().save(str(screenshot_dir / "player_long_reason.png"))

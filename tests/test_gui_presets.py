@@ -1,12 +1,24 @@
-"""Presets with their templates (utmr.gui.presets), without Qt."""
+"""Presets with their templates, and the preset a scan gets (utmr.gui.presets), without Qt."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from utmr.errors import UtmrError
-from utmr.gui.presets import save_preset_with_templates, store_template, template_size, templates_folder
+from utmr.gui.presets import (
+    choose_preset,
+    misfit,
+    save_preset_with_templates,
+    seed_problem,
+    shipped_frame,
+    store_template,
+    template_size,
+    templates_folder,
+)
 from utmr.pipeline.markers import load_template
 from utmr.pipeline.params import Params, load_preset
+from utmr.resources import preset_path
 
 
 def test_template_size_is_odd_and_within_the_schema_limits():
@@ -48,3 +60,55 @@ def test_refuses_to_replace_a_preset_without_force(tmp_path):
     save_preset_with_templates(Params.defaults(), path)
     with pytest.raises(UtmrError, match="already exists"):
         save_preset_with_templates(Params.defaults(), path)
+
+
+PHANTOM_SHAPE = (192, 132)  # rows, cols: the built-in phantom's frame
+KCL_SHAPE = (320, 320)
+
+
+def _shipped(name):
+    return load_preset(preset_path(name)), preset_path(name), name
+
+
+def test_a_seed_outside_the_frame_is_named_and_an_automatic_one_fits_anywhere():
+    seeded = Params.defaults().replace({"mask.seed": (160.0, 230.0)})
+    assert seed_problem(seeded, PHANTOM_SHAPE) == "the flood-fill seed (160, 230) lies outside the 132 x 192 frame"
+    assert seed_problem(seeded, KCL_SHAPE) is None
+    assert seed_problem(Params.defaults(), (8, 8)) is None  # automatic seed
+    assert seed_problem(seeded.replace({"mask.enabled": False}), PHANTOM_SHAPE) is None  # no fill, no seed
+
+
+def test_a_shipped_preset_fits_only_frames_of_the_size_it_was_made_for(tmp_path):
+    phantom, kcl = _shipped("phantom"), _shipped("kcl")
+    assert shipped_frame(preset_path("kcl")) == KCL_SHAPE and shipped_frame(tmp_path / "kcl.json") is None
+    assert misfit(*phantom[:2], KCL_SHAPE) == "it was made for 132 x 192 frames, not 320 x 320"
+    assert misfit(*phantom[:2], PHANTOM_SHAPE) is None and misfit(*kcl[:2], KCL_SHAPE) is None
+    assert "outside the 132 x 192 frame" in misfit(*kcl[:2], PHANTOM_SHAPE)
+    mine = tmp_path / "kcl.json"  # a copy of its own, not the shipped file: only the seed counts
+    assert misfit(kcl[0], mine, (256, 256)) is None
+
+
+def test_without_a_preset_each_scan_gets_the_shipped_one_made_for_it():
+    for shape, name in ((KCL_SHAPE, "kcl"), (PHANTOM_SHAPE, "phantom")):
+        choice = choose_preset(shape, None)
+        assert (choice.name, choice.path, choice.kept) == (name, preset_path(name), False)
+        assert choice.params == load_preset(preset_path(name))
+        assert choice.why == f"chose the shipped preset {name}, made for {shape[1]} x {shape[0]} frames"
+
+
+def test_the_current_preset_is_kept_only_if_it_fits():
+    kcl = _shipped("kcl")
+    assert choose_preset(KCL_SHAPE, kcl).kept
+    choice = choose_preset(PHANTOM_SHAPE, kcl)  # kcl's seed (160, 230) is outside the phantom
+    assert choice.name == "phantom" and not choice.kept
+    assert choice.why.startswith("the parameters kcl do not fit (the flood-fill seed (160, 230) lies outside")
+    mine = (Params.defaults().replace({"edges.low_threshold": 12.0}), Path("/data/mine.json"), "mine")
+    kept = choose_preset(PHANTOM_SHAPE, mine)
+    assert kept.kept and kept.params is mine[0] and kept.why == "kept the parameters mine: they fit the 132 x 192 frame"
+
+
+def test_a_scan_no_shipped_preset_fits_gets_the_defaults():
+    choice = choose_preset((256, 256), _shipped("kcl"))
+    assert (choice.name, choice.path, choice.params) == ("defaults", None, Params.defaults())
+    assert choice.why.endswith("no shipped preset is made for 256 x 256 frames: the schema defaults")
+    assert "made for 320 x 320 frames, not 256 x 256" in choice.why

@@ -2,8 +2,9 @@
 
 ``utmr`` with no arguments opens the built-in phantom (:func:`phantom_scan_and_truth`) with its
 shipped preset (:func:`phantom_preset`) and its own truth in the player's live score;
-``utmr gui PATH`` opens the scan at ``PATH`` with the preset last used (or ``--preset FILE``)
-and the live score loads a ``truth.json`` found beside it.
+``utmr gui PATH`` opens the scan at ``PATH`` with the preset last used if it fits the scan, else
+the shipped preset that does (:func:`utmr.gui.presets.choose_preset`), or with ``--preset FILE``;
+the live score loads a ``truth.json`` found beside it.
 """
 
 from __future__ import annotations
@@ -62,7 +63,8 @@ def application() -> QApplication:
 def create_window(path: str | Path | None = None, preset: str | Path | None = None, settings=None):
     """A shown :class:`~utmr.gui.main_window.MainWindow` with the scan at ``path`` (None: the
     phantom) and the preset ``preset`` (None: the phantom's preset for the phantom, else the
-    preset last used, else the defaults). The scan is read in a worker thread."""
+    preset last used if it fits the scan, else the shipped preset that fits, else the
+    defaults). The scan is read in a worker thread."""
     from utmr.gui.main_window import MainWindow
     from utmr.gui.settings import Settings
 
@@ -82,7 +84,7 @@ def create_window(path: str | Path | None = None, preset: str | Path | None = No
     if path is None:
         window.open_phantom(with_preset=False)
     else:
-        window.open_scan(path)
+        window.open_scan(path, keep_preset=preset is not None)
     return window
 
 

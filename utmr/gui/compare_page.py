@@ -35,9 +35,11 @@ from PyQt5 import uic
 from PyQt5.QtCore import Qt, pyqtSignal
 from PyQt5.QtWidgets import QFileDialog, QHeaderView, QTableWidgetItem, QWidget
 
+from utmr.atomic import check_folder_target
 from utmr.compare import DEFAULT_CUTOFF_MM, METHODS, RunScore, score_run
 from utmr.compare import plots
 from utmr.compare.report import run_t_tests, runs_table_markdown, write_report
+from utmr.errors import UtmrError
 from utmr.gui import dialogs
 from utmr.gui.live_score import (
     CORRECT_COLOUR,
@@ -172,8 +174,9 @@ class ComparePage(QWidget):
         table.setColumnCount(len(COLUMNS))
         table.setHorizontalHeaderLabels(list(COLUMNS))
         table.verticalHeader().setVisible(False)
-        table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeToContents)
-        table.horizontalHeader().setStretchLastSection(True)
+        header = table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeToContents)  # every column as wide as its text:
+        header.setStretchLastSection(False)  # a stretched last column is cut when the table scrolls
 
     def _build_plots(self) -> None:
         widget = self.perFramePlot
@@ -458,8 +461,13 @@ class ComparePage(QWidget):
         target = Path(folder)
         force = False
         if target.is_dir() and any(target.iterdir()):
+            try:
+                check_folder_target(target, force=True)
+            except UtmrError as error:
+                dialogs.error(self, "Cannot write the report there", str(error))
+                return None
             if not dialogs.confirm(self, "Replace the folder?",
-                                   f"{target} is not empty. Replace everything in it with the report?"):
+                                   f"{target} holds an earlier report. Replace it with this one?"):
                 return None
             force = True
         scores = self.scores

@@ -6,6 +6,9 @@ Pages call these through the module (``dialogs.confirm(...)``), and tests replac
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 from PyQt5.QtWidgets import QFileDialog, QMessageBox, QWidget
 
 SAVE, DISCARD, CANCEL = "save", "discard", "cancel"
@@ -38,7 +41,30 @@ def open_file(parent: QWidget | None, title: str, start: str, filters: str) -> s
     return path or None
 
 
+def save_name(parent: QWidget | None, title: str, start: str, filters: str) -> tuple[str, str]:
+    """The file dialog itself: ``(name as typed, chosen filter)``; it asks before replacing
+    that exact name. Use :func:`save_file`."""
+    return QFileDialog.getSaveFileName(parent, title, start, filters)
+
+
 def save_file(parent: QWidget | None, title: str, start: str, filters: str) -> str | None:
-    """A file name to write; the dialog itself asks before replacing an existing file."""
-    path, _ = QFileDialog.getSaveFileName(parent, title, start, filters)
-    return path or None
+    """A file name to write, ending in the chosen filter's suffix (``"Presets (*.json)"``:
+    ``mine`` becomes ``mine.json``); replacing an existing file of that final name has been
+    agreed to (None if not, or if the dialog was cancelled)."""
+    path, chosen = save_name(parent, title, start, filters)
+    if not path:
+        return None
+    suffix = filter_suffix(chosen or filters)
+    if suffix is None or path.lower().endswith(suffix.lower()):
+        return path
+    path += suffix
+    if Path(path).exists() and not confirm(parent, title, f"{path} already exists. Replace it?"):
+        return None
+    return path
+
+
+def filter_suffix(filters: str) -> str | None:
+    """The suffix of the first pattern of the first filter (``"Presets (*.json)"`` ->
+    ``".json"``, ``"Slicer (*.mrk.json)"`` -> ``".mrk.json"``), None for ``*`` or none."""
+    match = re.search(r"\(\s*\*(\.[^\s*?)]+)[\s)]", filters)
+    return match.group(1) if match else None

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from PyQt5 import uic
-from PyQt5.QtCore import Qt
+from PyQt5.QtCore import Qt, QTimer
 from PyQt5.QtGui import QKeySequence
 from PyQt5.QtWidgets import (
     QAction,
@@ -24,6 +24,7 @@ from PyQt5.QtWidgets import (
     QListWidgetItem,
     QMainWindow,
     QMessageBox,
+    QSizePolicy,
     QVBoxLayout,
     QWidget,
 )
@@ -52,6 +53,31 @@ PAGES: list[PageEntry] = [
     PageEntry("labeller", "Labeller", "utmr.gui.labeller_page:LabellerPage"),
     PageEntry("compare", "Comparison", "utmr.gui.compare_page:ComparePage"),
 ]
+
+
+class ElidedLabel(QLabel):
+    """A one-line label that ends in "..." where it is too narrow, its whole text in the
+    tooltip; it takes the width it is given, not its text's."""
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self._full = ""
+        self.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
+
+    def full_text(self) -> str:
+        return self._full
+
+    def set_full_text(self, text: str) -> None:
+        self._full = text
+        self.setToolTip(text)
+        self._elide()
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        self._elide()
+
+    def _elide(self) -> None:
+        self.setText(self.fontMetrics().elidedText(self._full, Qt.ElideRight, max(self.contentsRect().width(), 0)))
 
 
 class PlaceholderPage(QWidget):
@@ -138,7 +164,7 @@ class MainWindow(QMainWindow):
         self.session.frame_changed.connect(self._frame_changed)
         self.session.cursor_changed.connect(self._cursor_changed)
         self.session.preset_changed.connect(self._preset_changed)
-        self.session.message.connect(lambda text: self.statusBar().showMessage(text, 8000))
+        self.session.message.connect(self.show_message)
         self.session.page_requested.connect(self.show_page)
         self._rebuild_recent_menu()
         geometry = self.settings.geometry()
@@ -210,7 +236,16 @@ class MainWindow(QMainWindow):
     # -- status bar ----------------------------------------------------------------------------
 
     def _build_status_bar(self) -> None:
+        """Messages on the left, in a label that takes the room the facts on the right leave
+        (ending in "..." with the whole text in its tooltip when too long), so a message never
+        runs into them."""
         bar = self.statusBar()
+        self.messageLabel = ElidedLabel()
+        self.messageLabel.setObjectName("messageLabel")
+        bar.addWidget(self.messageLabel, 1)
+        self._message_timer = QTimer(self)
+        self._message_timer.setSingleShot(True)
+        self._message_timer.timeout.connect(lambda: self.messageLabel.set_full_text(""))
         self.scanStatus = QLabel("no scan")
         self.frameStatus = QLabel("")
         self.spacingStatus = QLabel("")
@@ -219,8 +254,21 @@ class MainWindow(QMainWindow):
         self.cursorStatus.setMinimumWidth(260)
         for label in (self.scanStatus, self.frameStatus, self.spacingStatus, self.cursorStatus, self.presetStatus):
             label.setTextInteractionFlags(Qt.TextSelectableByMouse)
+            label.setContentsMargins(6, 0, 6, 0)
             bar.addPermanentWidget(label)
         self.cursorStatus.setVisible(False)
+
+    def show_message(self, text: str, timeout_ms: int = 8000) -> None:
+        """Show ``text`` in the status bar for ``timeout_ms`` (0: until the next message)."""
+        self.messageLabel.set_full_text(text)
+        if timeout_ms:
+            self._message_timer.start(timeout_ms)
+        else:
+            self._message_timer.stop()
+
+    def message(self) -> str:
+        """The status bar's message (whole, however it is shown)."""
+        return self.messageLabel.full_text()
 
     def _scan_changed(self, scan: Scan) -> None:
         self.scanStatus.setText(f"scan: {scan.name}")
@@ -256,7 +304,7 @@ class MainWindow(QMainWindow):
     def _connect_actions(self) -> None:
         self.actionOpenFolder.triggered.connect(self.choose_scan_folder)
         self.actionOpenFile.triggered.connect(self.choose_scan_file)
-        self.actionOpenPhantom.triggered.connect(self.open_phantom)
+        self.actionOpenPhantom.triggered.connect(lambda: self.open_phantom())  # not triggered's False
         self.actionOpenParams.triggered.connect(lambda: self._player_call("load_preset_dialog"))
         self.actionSaveParams.triggered.connect(lambda: self._player_call("save_preset"))
         self.actionSaveParamsAs.triggered.connect(lambda: self._player_call("save_preset_as"))
@@ -312,12 +360,14 @@ class MainWindow(QMainWindow):
         if path:
             self.open_scan(path)
 
-    def open_scan(self, path: str | Path) -> Task | None:
-        """Read the scan at ``path`` in a worker, then show it on the player page."""
+    def open_scan(self, path: str | Path, keep_preset: bool = False) -> Task | None:
+        """Read the scan at ``path`` in a worker, then show it on the player page with
+        parameters that fit it (the player's ``preset_for_scan``), or with the current ones
+        whatever they are if ``keep_preset`` (a preset the user named)."""
         source = Path(path).expanduser()
         return self._read_in_worker(
             lambda progress, cancelled: read_scan(source, progress=progress, skip_bad_frames=True),
-            str(source), lambda scan: self._scan_read(scan, source))
+            str(source), lambda scan: self._scan_read(scan, source, keep_preset))
 
     def open_phantom(self, with_preset: bool = True) -> Task | None:
         """Open the built-in phantom (made in a worker) with its own truth (the live score
@@ -333,7 +383,7 @@ class MainWindow(QMainWindow):
             self.session.set_scan(scan, truth, PHANTOM_TRUTH_LABEL)
             if with_preset:
                 self._player_call("apply_preset", *phantom_preset())
-            self.statusBar().showMessage(f"Opened the built-in phantom: {scan.n_frames} frames", 8000)
+            self.show_message(f"Opened the built-in phantom: {scan.n_frames} frames")
             self.show_page("player")
 
         return self._read_in_worker(lambda progress, cancelled: phantom_scan_and_truth(), "the built-in phantom",
@@ -343,24 +393,28 @@ class MainWindow(QMainWindow):
         if self._open_task is not None:
             self.session.say("Still reading the previous scan.")
             return None
-        self.statusBar().showMessage(f"Reading {what} ...")
+        self.show_message(f"Reading {what} ...", 0)
         task = Task(job, "reading", self)
-        task.progress.connect(lambda n, total: self.statusBar().showMessage(f"Reading {what}: {n}/{total}"))
+        task.progress.connect(lambda n, total: self.show_message(f"Reading {what}: {n}/{total}", 0))
         task.succeeded.connect(done)
-        task.failed.connect(lambda message: (self.statusBar().clearMessage(),
+        task.failed.connect(lambda message: (self.show_message(""),
                                              dialogs.error(self, "Cannot open the scan", message)))
         task.finished.connect(self._open_finished)
         self._open_task = task
         task.start()
         return task
 
-    def _scan_read(self, scan: Scan, source: Path) -> None:
+    def _scan_read(self, scan: Scan, source: Path, keep_preset: bool) -> None:
+        player = self.pages.get("player")
+        chosen = ""
+        if not keep_preset and hasattr(player, "preset_for_scan"):
+            chosen = "; " + player.preset_for_scan(scan)
         self.session.set_scan(scan)
         self.settings.set_folder("scan", source)
         self.settings.add_recent_scan(source)
         self._rebuild_recent_menu()
         lost = f"; {len(scan.lost)} frame(s) could not be read" if scan.lost else ""
-        self.statusBar().showMessage(f"Opened {scan.name}: {scan.n_frames} frames{lost}", 8000)
+        self.show_message(f"Opened {scan.name}: {scan.n_frames} frames{lost}{chosen}")
         self.show_page("player")
 
     def _open_finished(self) -> None:

@@ -9,14 +9,16 @@ parameter: a parameter added to the schema appears without changes to this modul
 
 The panel holds no parameters of its own: :meth:`ParameterPanel.set_params` shows a
 :class:`~utmr.pipeline.params.Params` and every edit emits ``params_edited(new_params)``, made
-with :meth:`Params.replace` (so validated). An edit the schema refuses (e.g. a low threshold
-above the high one) is undone in the widget and the reason shown under the stage.
+with :meth:`Params.replace` (so validated). A value pushed past a parameter it must not pass
+(a stage's ``ordered`` groups, e.g. the low threshold past the high one) stops at it
+(:func:`held_in_order`), with a note under the stage; an edit the schema still refuses is undone
+in the widget and the reason, with the value kept, shown under the stage.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 from PyQt5.QtCore import QSize, Qt, pyqtSignal
 from PyQt5.QtGui import QImage, QPixmap
@@ -59,6 +61,36 @@ def decimals_for(step: float | None) -> int:
     if not step or step >= 1:
         return 0
     return min(6, max(0, int(math.ceil(-math.log10(step) - 1e-9))))
+
+
+def held_in_order(stage: Stage, name: str, value: Any, values: Mapping[str, Any]) -> tuple[Any, str | None]:
+    """``value`` for parameter ``name`` of ``stage`` held between its neighbours in the stage's
+    ``ordered`` groups (a step away with ``strict_order``), given the stage's other ``values``;
+    returns ``(value, note)``, the note saying where it stopped (None if it did not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return value, None
+    param = next(p for p in stage.params if p.name == name)
+    gap = (param.step or 0) if stage.strict_order else 0
+    for names in stage.ordered:
+        if name not in names:
+            continue
+        i = names.index(name)
+        if i > 0 and value < values[names[i - 1]] + gap:
+            return _held(param, values[names[i - 1]] + gap, names[i - 1], values[names[i - 1]])
+        if i + 1 < len(names) and value > values[names[i + 1]] - gap:
+            return _held(param, values[names[i + 1]] - gap, names[i + 1], values[names[i + 1]])
+    return value, None
+
+
+def _held(param: Param, value: float, neighbour: str, neighbour_value: Any) -> tuple[Any, str]:
+    """``(value, note)`` for ``param`` stopped at ``value`` by ``neighbour``."""
+    value = int(round(value)) if param.kind == "int" else round(float(value), 9)
+    return value, f"{param.name} stops at {_num(value)}: {neighbour} is {_num(neighbour_value)}"
+
+
+def _num(value: Any) -> str:
+    """``154`` for 154.0, else the value as written."""
+    return str(int(value)) if isinstance(value, float) and value.is_integer() else str(value)
 
 
 def _limits(param: Param) -> tuple[float, float]:
@@ -478,8 +510,10 @@ class StageGroup(QFrame):
     def expanded(self) -> bool:
         return self.expand_button.isChecked()
 
-    def show_error(self, text: str | None) -> None:
+    def show_error(self, text: str | None, note: bool = False) -> None:
+        """Show ``text`` under the stage (red; grey for a ``note``), or nothing for None."""
         self.error_label.setText(text or "")
+        self.error_label.setStyleSheet("color: #606060;" if note else "color: #d04040;")
         self.error_label.setVisible(bool(text))
 
 
@@ -550,16 +584,18 @@ class ParameterPanel(QWidget):
         self.groups[stage].set_expanded(expanded)
 
     def _edit(self, path: str, value: Any) -> bool:
-        stage = path.partition(".")[0]
+        stage, _, name = path.partition(".")
+        group = self.groups[stage]
+        value, note = held_in_order(group.stage, name, value, self.params[stage])
         try:
             params = self.params.replace({path: value})
         except PresetError as refusal:
             self.set_params(self.params)
-            self.groups[stage].show_error(str(refusal))
+            kept = self.params.enabled(stage) if name == "enabled" else self.params.get(path)
+            group.show_error(f"{refusal}: refused, {name} stays {_num(kept)}")
             return False
         self.params = params
-        group = self.groups[stage]
-        group.show_error(None)
+        group.show_error(note, note=True)
         if path.endswith(".enabled"):
             group.content.setEnabled(bool(value))
         else:

@@ -45,7 +45,7 @@ from utmr.gui.overlay import (
 )
 from utmr.gui.parameter_panel import ParameterPanel
 from utmr.gui.playback import SPEEDS, Playback
-from utmr.gui.presets import save_preset_with_templates, store_template, template_size
+from utmr.gui.presets import choose_preset, misfit, save_preset_with_templates, store_template, template_size
 from utmr.gui.session import Session
 from utmr.gui.settings import Settings
 from utmr.gui.workers import LiveChain, Task
@@ -68,6 +68,8 @@ WINDOW_RGB = (80, 160, 255)
 WINDOW_IMAGES = ("spectrum", "filtered", "edges", "morphology")
 """Images computed only in the search window (``FrameResult.window``) when there is one (the
 spectrum is the filtered image's, 0 outside the window)."""
+FREQUENCY_IMAGES = ("spectrum",)
+"""Images in frequency space: no marks in image coordinates (seed, markers, score) on them."""
 DEFAULT_STAGE = "overlay"
 TRACKED_STAGES = STAGE_NAMES[: STAGE_NAMES.index("wire") + 1]
 """The stages whose parameters a frame's tracking prior depends on (the wire stage picks the
@@ -167,6 +169,7 @@ class PlayerPage(QWidget):
         self.live.reply.connect(self._on_reply)
         self._last_fps_update = 0.0
         self._seed_param = _param_of_kind("point")
+        self._preset_why: str | None = None
         self._templates_param = _param_of_kind("templates")
 
         self.panel = ParameterPanel(session.params, self.paramHost)
@@ -199,10 +202,10 @@ class PlayerPage(QWidget):
         self.mainSplitter.setStretchFactor(1, 1)
         self.plotView.setVisible(False)
         self.jobProgress.setTextVisible(False)  # no "0%" while no job has run
-        lines = self.fontMetrics().lineSpacing()
-        for label in (self.resultLabel, self.timingLabel):  # a fixed height: the views do not jump
-            label.setFixedHeight(6 * lines + 4)
-            label.setAlignment(Qt.AlignLeft | Qt.AlignTop)
+        height = 6 * self.fontMetrics().lineSpacing() + 4  # fixed: the views do not jump
+        self.resultScroll.setFixedHeight(height)  # a longer readout scrolls
+        self.timingLabel.setFixedHeight(height)
+        self.timingLabel.setAlignment(Qt.AlignLeft | Qt.AlignTop)
         self._preset_changed()
         self._update_controls()
 
@@ -215,6 +218,8 @@ class PlayerPage(QWidget):
         plot.setMouseEnabled(x=False, y=False)
         plot.hideButtons()
         plot.getPlotItem().setMenuEnabled(False)
+        for axis in ("bottom", "left"):  # no SI prefix: "cycles/px" would read in milli-units
+            plot.getAxis(axis).enableAutoSIPrefix(False)
         for view in self.image_views():
             view.clicked.connect(self._view_clicked)
             view.box_dragged.connect(self._box_dragged)
@@ -339,6 +344,7 @@ class PlayerPage(QWidget):
         for view in self.image_views():
             view.clear_overlays()
         self.live_score.set_scan(scan, self.session.truth, self.session.truth_label)
+        self._preset_changed()
         self.show_frame(0)
         for view in self.image_views():
             view.fit_to_window()
@@ -436,7 +442,7 @@ class PlayerPage(QWidget):
         self.processedTitle.setText(title + (f"  ({'; '.join(why)})" if why and name != "overlay" else ""))
         if name == "overlay":
             self._draw_final(result)
-        self._draw_seed(result)
+        self._draw_seed(result, name not in FREQUENCY_IMAGES)
         self._draw_score_marks()
         self._draw_plot(result, name)
         self._show_readouts(result, reply)
@@ -447,7 +453,7 @@ class PlayerPage(QWidget):
         status = self.live_score.point_status
         reply = self.reply
         shown = (status is not None and reply is not None and reply.result is not None
-                 and status.frame == reply.request.frame)
+                 and status.frame == reply.request.frame and self.stage() not in FREQUENCY_IMAGES)
         draw_point_status(self.processedView, status if shown else None)
 
     def _draw_final(self, result: FrameResult) -> None:
@@ -493,11 +499,12 @@ class PlayerPage(QWidget):
         plate.setZValue(50)
         self.processedView.add_item(plate, layer)
 
-    def _draw_seed(self, result: FrameResult) -> None:
+    def _draw_seed(self, result: FrameResult, on_processed: bool) -> None:
+        """The seed on the original view, and on the processed one if ``on_processed``."""
         if result.seed_xy is None:
             return
         dashed = result.seed_source == "auto"
-        for view in self.image_views():
+        for view in self.image_views() if on_processed else [self.originalView]:
             view.add_points([result.seed_xy], layer="seed", color=SEED_RGB, shape="plus", size_px=12,
                             width_px=2.0, dashed=dashed)
 
@@ -511,15 +518,15 @@ class PlayerPage(QWidget):
             plot.plot(levels, log_histogram(result.images["sliced"]), stepMode="center", pen=(30, 90, 220),
                       name="sliced")
             plot.setLabel("bottom", "gray level (grey: input, blue: sliced)")
-            plot.setLabel("left", "log(1 + count)")
+            plot.setLabel("left", "log(1+n)")
             plot.setVisible(True)
         elif name == "spectrum" and result.filter_response is not None:
             response = np.asarray(result.filter_response)
             rows, cols = response.shape
             plot.plot(np.fft.fftshift(np.fft.fftfreq(cols)), response[rows // 2], pen=(30, 90, 220))
             plot.plot(np.fft.fftshift(np.fft.fftfreq(rows)), response[:, cols // 2], pen=(220, 90, 30))
-            plot.setLabel("bottom", "frequency (cycles/px; blue: along x, orange: along y)")
-            plot.setLabel("left", "filter response")
+            plot.setLabel("bottom", "cycles/px (blue: along x, orange: along y)")
+            plot.setLabel("left", "response")
             plot.setVisible(True)
         else:
             plot.setVisible(False)
@@ -533,10 +540,10 @@ class PlayerPage(QWidget):
         if why:
             html += f"<br><span style='color:#b06000'>{why}</span>"
         self.resultLabel.setText(html)
-        cells = [f"{stage} {text}" for stage, text in timing_rows(result)]
-        rows = [" &nbsp; ".join(cells[i:i + 5]) for i in range(0, len(cells), 5)]
-        self.timingLabel.setText("<small>" + "<br>".join(rows) + f"<br>round trip {reply.seconds * 1000:.1f} ms"
-                                 + "</small>")
+        self.resultLabel.setToolTip(why)
+        cells = [f"{stage} {text}".replace(" ", "&nbsp;") for stage, text in timing_rows(result)]
+        self.timingLabel.setText("<small>" + " &nbsp; ".join(cells)
+                                 + f"<br>round trip {reply.seconds * 1000:.1f} ms</small>")
 
     # -- transport -----------------------------------------------------------------------------
 
@@ -707,20 +714,55 @@ class PlayerPage(QWidget):
     def _params_changed(self, params: Params) -> None:
         if self.panel.params != params:
             self.panel.set_params(params)
+        self._preset_changed()
         self.live_score.params_changed(params)
         self.request_current()
 
     def _preset_changed(self) -> None:
+        """The preset label: the preset, why it was chosen for the scan (if it was) and, in red,
+        why the parameters do not fit the scan shown (if they do not)."""
         path = self.session.preset_path
         where = f" ({path.name})" if path is not None else " (schema defaults)"
-        self.presetLabel.setText(f"Parameters: <b>{self.session.preset_title()}</b>{where}")
+        text = f"Parameters: <b>{self.session.preset_title()}</b>{where}"
+        if self._preset_why:
+            text += f"<br><small style='color:#606060'>{self._preset_why}</small>"
+        problem = self.preset_problem()
+        if problem:
+            text += f"<br><span style='color:#d04040'>Do not fit this scan: {problem}</span>"
+        self.presetLabel.setText(text)
         self.presetLabel.setToolTip(str(path) if path else "the schema's default values")
         self.revertPresetButton.setEnabled(self.session.modified)
 
-    def apply_preset(self, params: Params, path: Path | None, name: str) -> None:
-        """Use ``params`` (loaded from ``path``) as the unmodified preset."""
+    def preset_problem(self) -> str | None:
+        """Why the parameters do not fit the scan shown, or None."""
+        if self.scan is None:
+            return None
+        return misfit(self.session.params, self.session.preset_path, self.scan.shape)
+
+    def apply_preset(self, params: Params, path: Path | None, name: str, why: str | None = None) -> None:
+        """Use ``params`` (loaded from ``path``) as the unmodified preset; ``why`` it was chosen
+        for the scan, if it was."""
+        self._preset_why = why
         self.session.load_params(params, path, name)
         self.panel.set_params(params)
+
+    def preset_for_scan(self, scan: Scan) -> str:
+        """Keep the parameters if they fit ``scan``, else use the shipped preset that fits (or
+        the defaults), asking first about unsaved changes (:func:`choose_preset`); returns what
+        was chosen and why."""
+        session = self.session
+        untouched = session.preset_path is None and not session.modified and session.params == Params.defaults()
+        current = None if untouched else (session.params, session.preset_path, session.preset_title())
+        choice = choose_preset(scan.shape, current)
+        if choice.kept:
+            return choice.why
+        if not self._settle_unsaved(f"switching to the parameters {choice.name}, which fit this scan"):
+            problem = misfit(session.params, session.preset_path, scan.shape)
+            return f"kept the parameters {session.preset_title()} although {problem}"
+        self.apply_preset(choice.params, choice.path, choice.name, choice.why)
+        if choice.path is not None:
+            self.settings.set_last_preset(choice.path)
+        return choice.why
 
     def load_preset_file(self, path: str | Path) -> bool:
         """Load the preset at ``path``; False (with a message) if it is refused."""
@@ -753,11 +795,7 @@ class PlayerPage(QWidget):
     def save_preset_as(self) -> bool:
         start = str(Path(self.settings.folder("preset")) / f"{self.session.preset_name}.json")
         path = dialogs.save_file(self, "Save parameters as", start, "Presets (*.json)")
-        if not path:
-            return False
-        if not path.endswith(".json"):
-            path += ".json"
-        return self.save_preset_to(path)
+        return bool(path) and self.save_preset_to(path)
 
     def save_preset_to(self, path: str | Path) -> bool:
         """Write the parameters and their templates to ``path`` (replacing it: the caller asked)."""
@@ -818,7 +856,7 @@ class PlayerPage(QWidget):
         start = str(Path(self.settings.folder("video")) / f"{self.scan.name.replace(':', '_')}_overlay.mp4")
         path = dialogs.save_file(self, "Export the overlay as MP4", start, "MP4 video (*.mp4)")
         if path:
-            self.export_to(path if path.endswith(".mp4") else path + ".mp4")
+            self.export_to(path)
 
     def export_to(self, path: str | Path) -> Task:
         """Write the overlay MP4 to ``path`` (replacing it), at the scan's own frame rate."""
