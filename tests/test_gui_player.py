@@ -58,6 +58,8 @@ def player(window, qtbot):
     with qtbot.waitSignal(page.rendered, timeout=WAIT_MS):
         window.session.set_scan(phantom().to_scan())
     window.show_page("player")
+    assert page.playback.mode == "scanner"  # the default: the scan's own rate
+    page.scannerCheck.setChecked(False)  # the tests play at a fixed, faster rate
     return page
 
 
@@ -133,7 +135,7 @@ def test_play_pause_and_step_from_the_keyboard(player, qtbot):
     qtbot.keyClick(player.originalView, Qt.Key_L)
     assert not player.playback.loop and not player.loopCheck.isChecked()
     qtbot.keyClick(player.originalView, Qt.Key_S)
-    assert player.playback.mode == "scanner"
+    assert player.playback.mode == "scanner" and player.scannerCheck.isChecked()
     qtbot.keyClick(player.originalView, Qt.Key_E)
     assert player.playback.every_frame
 
