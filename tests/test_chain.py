@@ -69,7 +69,8 @@ def test_stages_are_timed_with_the_given_clock():
     result = chain.run(tube_frame(), spacing_mm=(0.5, 0.5))
     assert set(result.timings_ms) == set(STAGE_NAMES)
     assert all(ms == pytest.approx(1.0) for ms in result.timings_ms.values())
-    assert result.total_ms == pytest.approx(2 * len(STAGE_NAMES) + 1)
+    # readings: the start, the first stage's start, one per stage boundary, the end
+    assert result.total_ms == pytest.approx(len(STAGE_NAMES) + 2)
 
 
 def test_markers_found_with_a_template(tmp_path):

@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from utmr.pipeline.vessel_mask import (MaskError, _closed, _grown_box, apply_mask, auto_seed, fill_holes,
-                                      flood_fill_mask)
+from utmr.pipeline.vessel_mask import (MaskError, _closed, _closed_small, _grown_box, _label_type, _running_plan,
+                                      apply_mask, auto_seed, fill_holes, flood_fill_mask)
 
 
 def _ring(shape=(80, 100), center=(50, 40), radius=20):
@@ -168,6 +168,32 @@ def test_closing_by_kernel_rows_equals_opencv_closing(size):
         rows, cols = (int(v) for v in rng.integers(1, 60, 2))
         box = (rng.random((rows, cols)) < rng.uniform(0.02, 0.5)).astype(np.uint8)
         assert np.array_equal(_closed(box, size), cv2.morphologyEx(box, cv2.MORPH_CLOSE, kernel))
+
+def test_running_plan_reaches_every_half_width_by_shifts_no_wider_than_the_window():
+    # the 21 px ellipse's half-widths 0, 4, 6, 7, 8, 9, 10: 1 from the box, doubled to 2 and 4, then up
+    assert _running_plan((0, 4, 6, 7, 8, 9, 9, 10, 10, 10)) == ((1, 1), (2, 1), (4, 2), (6, 2), (7, 1), (8, 1),
+                                                                 (9, 1), (10, 1))
+    assert _running_plan((0, 0)) == ()
+
+
+def test_label_type_is_16_bit_while_every_part_label_fits():
+    assert _label_type((192, 132)) == cv2.CV_16U
+    assert _label_type((510, 514)) == cv2.CV_16U  # 255 x 257 = 65535 blocks
+    assert _label_type((512, 512)) == cv2.CV_32S
+
+
+@pytest.mark.parametrize("max_area", [1, 3, 40])
+def test_closing_keeps_only_small_added_parts(max_area):
+    rng = np.random.default_rng(7 + max_area)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))
+    for _ in range(20):
+        box = (rng.random((int(rng.integers(5, 60)), int(rng.integers(5, 60)))) < 0.1).astype(np.uint8)
+        added = cv2.morphologyEx(box, cv2.MORPH_CLOSE, kernel) & (1 - box)
+        n, labels = cv2.connectedComponents(added, connectivity=8)
+        small = (np.bincount(labels.ravel(), minlength=n) <= max_area).astype(np.uint8)
+        small[0] = 0
+        assert np.array_equal(_closed_small(box, 9, max_area), box | small[labels])
+
 
 def test_apply_mask_edge_fill_of_an_even_rim_is_the_lower_middle_mean():
     image = np.full((6, 6), 250, np.uint8)

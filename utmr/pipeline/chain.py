@@ -172,6 +172,8 @@ class Chain:
         cached: set[str] = set()
 
         def step(name: str, inputs: tuple[str, ...], extra: Any, fn: Callable[[], _Out]) -> _Out:
+            # a computed stage's time runs from the previous stage boundary (one clock reading per stage)
+            nonlocal boundary
             key = None
             if self.cache:
                 key = (name, p.stage_key(name), tuple(keys[i] for i in inputs), extra)
@@ -182,11 +184,13 @@ class Chain:
                     outs[name] = kept[1]
                     timings[name] = 0.0
                     cached.add(name)
+                    boundary = clock()
                     return kept[1]
                 keys[name] = key
-            t0 = clock()
             out = fn()
-            timings[name] = (clock() - t0) * 1000.0
+            now = clock()
+            timings[name] = (now - boundary) * 1000.0
+            boundary = now
             self.calls[name] += 1
             outs[name] = out
             if self.cache:
@@ -194,6 +198,7 @@ class Chain:
             return out
 
         window = self._window(p, previous, seed_arg, image.shape)
+        boundary = clock()
         step("slicing", ("input",), None, lambda: self._slicing(p, image))
         step("filter", ("slicing",), window, lambda: self._filter(p, outs["slicing"].value, window))
         step("edges", ("filter",), window, lambda: self._edges(p, outs["filter"].value[0], window))

@@ -72,11 +72,18 @@ def _closed_small(box: np.ndarray, size: int, max_area_px: int) -> np.ndarray:
     closed = _closed(box, size)
     if max_area_px < 1:
         return closed
-    added = closed & (1 - box)
-    n, labels = cv2.connectedComponents(added, connectivity=8)
-    small = (np.bincount(labels.ravel(), minlength=n) <= max_area_px).astype(np.uint8)
-    small[0] = 0
-    return box | small[labels]
+    added = np.greater(closed, box).view(np.uint8)
+    n, labels = cv2.connectedComponents(added, connectivity=8, ltype=_label_type(added.shape))
+    for part in np.flatnonzero(np.bincount(labels.ravel(), minlength=n)[1:] > max_area_px).tolist():
+        closed[labels == part + 1] = 0
+    return np.bitwise_or(closed, box, out=closed)
+
+
+def _label_type(shape) -> int:
+    """The label type for 8-connected parts of an image of ``shape``: ``cv2.CV_16U`` when every
+    label fits (a 2 x 2 block holds pixels of one part at most), else ``cv2.CV_32S``."""
+    rows, cols = shape
+    return cv2.CV_16U if -(-rows // 2) * -(-cols // 2) <= 0xFFFF else cv2.CV_32S
 
 
 def _closed(box: np.ndarray, size: int) -> np.ndarray:
@@ -109,12 +116,30 @@ def _ellipse_rows(size: int) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
     return tuple(offsets), tuple(halves)
 
 
+@functools.lru_cache(maxsize=32)
+def _running_plan(halves: tuple[int, ...]) -> tuple[tuple[int, int], ...]:
+    """How :func:`_ellipse_pass` builds the running windows of the half-widths ``halves`` (px)
+    it needs: (half-width, shift) steps, each window the combination of an earlier one (the
+    previous step's; the box itself before the first) shifted by -shift and +shift. A window of
+    half-width ``a`` so gives one of ``a + shift`` for shifts up to ``a`` (up to 1 from the box,
+    whose window is a single pixel: that step also takes the centre); missing half-widths are
+    reached by doubling."""
+    steps, have = [], 0
+    for half in sorted(set(halves) - {0}):
+        while have < half:
+            reach = min(half, 2 * have) if have else 1
+            steps.append((reach, reach - have))
+            have = reach
+    return tuple(steps)
+
+
 def _ellipse_pass(box: np.ndarray, rows, *, dilate: bool) -> np.ndarray:
     """Dilation (or erosion) of a 0/1 uint8 ``box`` by a kernel given as ``rows`` (row offsets,
     half-widths; see :func:`_ellipse_rows`): the maximum (minimum) over the kernel's rows of the
     box's running maximum (minimum) over the row's width, shifted by the row's offset. On 0/1
     pixels maximum and minimum are bitwise or and and, so whole rows are combined 8 pixels at
-    a time. The box is padded with 0 for a dilation and 1 for an erosion (OpenCV's border)."""
+    a time. The box is padded with 0 for a dilation and 1 for an erosion (OpenCV's border).
+    Returns a view into a larger array."""
     offsets, halves = rows
     h, w = box.shape
     side, top, bottom = max(halves), -min(offsets), max(offsets)
@@ -124,20 +149,27 @@ def _ellipse_pass(box: np.ndarray, rows, *, dilate: bool) -> np.ndarray:
     padded = np.full((h + top + bottom, width), fill, np.uint8)
     padded[top:top + h, side:side + w] = box
     # running[k]: flat rows, each pixel combined with the k pixels either side (exact in the
-    # box's columns: the padding is at least ``side`` wide, so no window crosses a row end)
+    # box's columns: the padding is at least ``side`` wide, so no window crosses a row end;
+    # the first and last ``shift`` pixels, which no window reaches, are set to the padding)
     flat = padded.ravel()
-    running = [flat]
-    for k in range(1, side + 1):
-        wider = np.full_like(flat, fill)
-        op(running[-1][:-2], running[-1][2:], out=wider[1:-1])
-        if k == 1:
+    plan = _running_plan(halves)
+    stack = np.empty((len(plan), flat.size), np.uint8)
+    running = {0: flat}
+    previous = flat
+    for wider, (half, shift) in zip(stack, plan):
+        op(previous[:-2 * shift], previous[2 * shift:], out=wider[shift:-shift])
+        if previous is flat:
             op(wider[1:-1], flat[1:-1], out=wider[1:-1])
-        running.append(wider)
-    out = None
-    for dy, half in zip(offsets, halves):
-        chunk = running[half][(top + dy) * width:(top + dy + h) * width].view(np.uint64)
-        out = chunk.copy() if out is None else op(out, chunk, out=out)
-    return out.view(np.uint8).reshape(h, width)[:, side:side + w].copy()
+        wider[:shift] = fill
+        wider[-shift:] = fill
+        running[half] = previous = wider
+    words = width // 8
+    chunks = [running[half].view(np.uint64)[(top + dy) * words:(top + dy + h) * words]
+              for dy, half in zip(offsets, halves)]
+    out = chunks[0].copy() if len(chunks) == 1 else op(chunks[0], chunks[1])
+    for chunk in chunks[2:]:
+        op(out, chunk, out=out)
+    return out.view(np.uint8).reshape(h, width)[:, side:side + w]
 
 
 def flood_fill_mask(image: np.ndarray, seed_xy, *, edge_map: bool = True, tolerance: int = 0,

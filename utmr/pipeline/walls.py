@@ -149,13 +149,18 @@ def _first_windows(n_angles: int, row: float, col: float, n: int, step_px: float
     return tables
 
 
-def _window_hits(mask_u8: np.ndarray, q: np.ndarray, ox: np.ndarray, oy: np.ndarray, radii: np.ndarray):
-    """Crossing radius (m, n_angles) px (float64, inf where none) on every ray of the points
-    ``q`` ((2, m) float32 [x, y] px) within windows of :func:`_windows` (offsets ``ox``, ``oy``,
-    ``radii``); and (m, n_angles) bool, which rays cross."""
+def _window_samples(mask_u8: np.ndarray, q: np.ndarray, ox: np.ndarray, oy: np.ndarray) -> np.ndarray:
+    """Samples (m, n_angles, s) of the mask on every ray of the points ``q`` ((2, m) float32
+    [x, y] px) at the offsets ``ox``, ``oy`` of :func:`_windows`."""
     x = ox + q[0][:, None, None]
     y = oy + q[1][:, None, None]
-    v = _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
+    return _sample(mask_u8, x.reshape(1, -1), y.reshape(1, -1)).reshape(x.shape)
+
+
+def _window_hits(v: np.ndarray, radii: np.ndarray):
+    """Crossing radius (m, n_angles) px (float64, inf where none) on every ray within windows
+    of samples ``v`` (:func:`_window_samples`) at ``radii`` (of :func:`_windows`); and (m,
+    n_angles) bool, which rays cross."""
     m, n_angles, size = v.shape
     below = v < _LEVEL
     j = below.argmax(axis=2)  # the first sample outside, by (point, ray)
@@ -230,29 +235,42 @@ def sparse_ray_distance(
     dirs, mm_per_px, dx, dy = _ray_table(int(n_angles), row, col)
     mask_u8 = m.view(np.uint8) * np.uint8(255)
     pxy = pts.T.astype(np.float32)
-    inside = _sample(mask_u8, pxy[:1], pxy[1:])[0] >= _LEVEL
+    # Windows: samples first .. first + n of every ray of every inner point, as (point, ray,
+    # sample); points without a crossing on any ray go on with a window twice as long. With
+    # few rays even for all points, the first window (from sample 0, the point itself, on
+    # every ray) is taken for all of them and also tells which lie inside.
+    few = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
+    first_windows = _first_windows(int(n_angles), row, col, few, float(step_px), r_max, last)
+    if k * n_angles <= _FEW_RAYS:
+        v = _window_samples(mask_u8, pxy, *first_windows[:2])
+        inside = v[:, 0, 0] >= _LEVEL
+    else:
+        v = None
+        inside = _sample(mask_u8, pxy[:1], pxy[1:])[0] >= _LEVEL
     every = inside.all()
     inner = slice(None) if every else np.flatnonzero(inside)
     q = pxy[:, inner]
-    # Windows: samples first .. first + n of every ray of every inner point, as (point, ray,
-    # sample); points without a crossing on any ray go on with a window twice as long.
     ni = q.shape[1]
     if ni * n_angles <= _FEW_RAYS:
-        n = max(int(np.ceil(max(window_px, _FEW_RAYS_WINDOW_PX) / step_px)), 1)
-        first_windows = _first_windows(int(n_angles), row, col, n, float(step_px), r_max, last)
-        hit, crossed = _window_hits(mask_u8, q, *first_windows)
+        n = few
+        if v is None:
+            v = _window_samples(mask_u8, q, *first_windows[:2])
+        elif not every:
+            v = v[inner]
+        hit, crossed = _window_hits(v, first_windows[2])
         end = np.full(ni, min(n, last))  # the number of the last sample taken on each point's rays
     else:
         n = max(int(np.ceil(window_px / step_px)), 1)
         first = _safe_start(mask_u8, pts[inner], step_px)
-        hit, crossed = _window_hits(mask_u8, q, *_windows(np.minimum(first[:, None, None] + np.arange(n + 1), last),
-                                                         step, r_max, dx, dy))
+        ox, oy, radii = _windows(np.minimum(first[:, None, None] + np.arange(n + 1), last), step, r_max, dx, dy)
+        hit, crossed = _window_hits(_window_samples(mask_u8, q, ox, oy), radii)
         end = np.minimum(first + n, last)
     todo = np.flatnonzero(~crossed.any(axis=1) & (end < last))
     while len(todo):
         n *= 2
         number = np.minimum(end[todo][:, None, None] + np.arange(n + 1), last)
-        hit[todo], crossed = _window_hits(mask_u8, q[:, todo], *_windows(number, step, r_max, dx, dy))
+        ox, oy, radii = _windows(number, step, r_max, dx, dy)
+        hit[todo], crossed = _window_hits(_window_samples(mask_u8, q[:, todo], ox, oy), radii)
         end[todo] = number[:, 0, -1]
         todo = todo[~crossed.any(axis=1) & (end[todo] < last)]
     # Beyond the window, only as far as a crossing would have to be to beat the best one. That
