@@ -1,12 +1,19 @@
-"""Shared test set-up: offscreen Qt, paths to the shared real data and pydicom's test files."""
+"""Shared test set-up: offscreen Qt, a private per-user data folder, paths to the shared real
+data and pydicom's test files."""
 
+import atexit
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the labeller's recovery files (utmr.labeler.recovery) go here, never into the user's own folder
+os.environ["UTMR_DATA_DIR"] = tempfile.mkdtemp(prefix="utmr-test-data-")
+atexit.register(shutil.rmtree, os.environ["UTMR_DATA_DIR"], True)
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"

@@ -150,7 +150,7 @@ def test_keyboard_navigation_and_frame_actions(labeler):
     model.add_point(20.0, 20.0)
     QTest.keyClick(view, Qt.Key_Right)
     assert model.frame == 1 and labeler.frameSpin.value() == 1 and labeler.frameList.currentRow() == 1
-    assert "NOT LOOKED AT" in labeler.stateBanner.text()
+    assert "NOT LOOKED AT" in labeler.stateBanner.banner_text()
     QTest.keyClick(view, Qt.Key_C)
     assert model.frame_points().tolist() == [[10.0, 10.0], [20.0, 20.0]]
     QTest.keyClick(view, Qt.Key_Tab)
@@ -161,7 +161,7 @@ def test_keyboard_navigation_and_frame_actions(labeler):
     QTest.keyClick(view, Qt.Key_Right)
     QTest.keyClick(view, Qt.Key_E)
     assert model.frame_state(2) == "empty"
-    assert "nothing here" in labeler.stateBanner.text()
+    assert "nothing here" in labeler.stateBanner.banner_text()
     items = [labeler.frameList.item(i).text() for i in range(4)]
     assert "empty" in items[2] and "not looked at" in items[3] and "2 points" in items[1]
     QTest.keyClick(view, Qt.Key_Home)
@@ -215,7 +215,7 @@ def test_pre_label_runs_in_a_worker_and_waits_for_confirmation(labeler, qtbot):
     QApplication.processEvents()
     assert model.origins() == [PREDICTED, PREDICTED]
     assert model.frame_state() == "unconfirmed"
-    assert "NOT CONFIRMED" in labeler.stateBanner.text()
+    assert "NOT CONFIRMED" in labeler.stateBanner.banner_text()
     assert load_points(model.path).frames[0].status == "unlabelled"
     view.set_zoom(4.0)
     view.center_on(50.0, 60.0)

@@ -18,10 +18,13 @@ A frame is in one of four states (:meth:`LabelModel.frame_state`):
 ``"labelled"`` (checked, with points).
 
 Every change is one undo step and, with autosave on and a path set, is written at once with
-:func:`utmr.points.save_points` (atomic: temporary file, fsync, rename). Listeners registered
-with :meth:`LabelModel.add_listener` are called as ``listener(event, frame)`` with ``event`` one
-of ``"frame"`` (current frame changed), ``"points"`` (a frame's points or state changed),
-``"selection"``, ``"saved"`` and ``"save_error"`` (see :attr:`LabelModel.save_error`).
+:func:`utmr.points.save_points` (atomic: temporary file, fsync, rename). Without a path, every
+change goes to the scan's recovery file instead, when there is one (:mod:`utmr.labeler.recovery`),
+until :meth:`LabelModel.save_as` chooses a file and deletes it. Listeners registered with
+:meth:`LabelModel.add_listener` are called as ``listener(event, frame)`` with ``event`` one of
+``"frame"`` (current frame changed), ``"points"`` (a frame's points or state changed),
+``"selection"``, ``"saved"``, ``"recovery_saved"`` and ``"save_error"`` (see
+:attr:`LabelModel.save_error`).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from typing import Callable
 import numpy as np
 
 from utmr.errors import UtmrError
+from utmr.labeler import recovery
 from utmr.points import (
     UNLABELLED,
     FramePoints,
@@ -136,6 +140,7 @@ class LabelModel:
 
     ``points``: a :class:`PointsFile` of kind truth (validated; its ``origin``/``confirmed``
     keys are checked). ``path``: the file autosave writes (None until :meth:`save_as`).
+    ``recovery_path``: while ``path`` is None, every change is written there (None: nowhere).
     ``predict(frame_index) -> (k, 2)`` supplies pre-label points. ``frame``: where to start
     (default :func:`resume_frame`).
     """
@@ -145,11 +150,13 @@ class LabelModel:
         points: PointsFile,
         *,
         path: str | os.PathLike | None = None,
+        recovery_path: str | os.PathLike | None = None,
         autosave: bool = True,
         predict: Predictor | None = None,
         frame: int | None = None,
     ):
-        source = str(path) if path is not None else f"points for {points.scan!r}"
+        origin_file = path if path is not None else recovery_path
+        source = str(origin_file) if origin_file is not None else f"points for {points.scan!r}"
         if points.kind != "truth":
             raise LabelError(f"{source}: kind is {points.kind!r}; the labeller edits truth files only")
         if points.n_frames == 0:
@@ -158,6 +165,7 @@ class LabelModel:
             read_origins(f, source)
         self.points = points
         self.path: Path | None = Path(path) if path is not None else None
+        self.recovery_path: Path | None = Path(recovery_path) if recovery_path is not None else None
         self.autosave = bool(autosave)
         self.predict = predict
         self.dirty = False
@@ -178,18 +186,34 @@ class LabelModel:
         scan,
         path: str | os.PathLike | None = None,
         *,
+        recovery_path: str | os.PathLike | None = None,
         autosave: bool = True,
         predict: Predictor | None = None,
     ) -> "LabelModel":
         """Continue the truth file at ``path`` for ``scan`` (checked against it), or start a new
-        one (written at once when ``path`` is given, so an unwritable place fails now)."""
+        one (written at once when ``path`` is given, so an unwritable place fails now; without
+        it, changes go to ``recovery_path``)."""
         if path is not None and Path(path).exists():
             points = load_points(path)
             check_matches_scan(points, scan, path)
             return cls(points, path=path, autosave=autosave, predict=predict)
-        model = cls(empty_points_for_scan(scan, "truth"), path=path, autosave=autosave, predict=predict)
+        model = cls(
+            empty_points_for_scan(scan, "truth"), path=path, recovery_path=None if path else recovery_path,
+            autosave=autosave, predict=predict,
+        )
         if path is not None:
             model.save()
+        return model
+
+    @classmethod
+    def from_recovery(
+        cls, scan, recovery_path: str | os.PathLike, *, autosave: bool = True, predict: Predictor | None = None
+    ) -> "LabelModel":
+        """Continue the unsaved labels of ``scan`` in its recovery file (no labels file yet, so
+        they count as unsaved). Raises :class:`UtmrError` naming the file if it is unreadable."""
+        points = recovery.load_recovery(recovery_path, scan)
+        model = cls(points, recovery_path=recovery_path, autosave=autosave, predict=predict)
+        model.dirty = True
         return model
 
     # -----------------------------------------------------------------------------------------
@@ -545,7 +569,10 @@ class LabelModel:
 
     def _changed(self) -> None:
         self.dirty = True
-        if self.autosave and self.path is not None:
+        if self.path is None:
+            if self.recovery_path is not None:
+                self._save_recovery()
+        elif self.autosave:
             self._autosave()
 
     def _autosave(self) -> None:
@@ -554,6 +581,20 @@ class LabelModel:
         except (UtmrError, OSError) as error:
             self.save_error = f"autosave to {self.path} failed: {error}"
             self._emit("save_error", self._frame)
+
+    def _save_recovery(self) -> None:
+        try:
+            save_points(self.points, self.recovery_path, force=True)
+        except (UtmrError, OSError) as error:
+            self.save_error = f"autosave to the recovery file {self.recovery_path} failed: {error}"
+            self._emit("save_error", self._frame)
+            return
+        self.save_error = None
+        self._emit("recovery_saved", self._frame)
+
+    def discard_recovery(self) -> None:
+        """Delete the recovery file (the labeller discards these labels); later changes go there again."""
+        recovery.discard(self.recovery_path)
 
     def save(self) -> Path:
         """Write the file to :attr:`path` (atomically, replacing it). Raises on failure."""
@@ -566,12 +607,15 @@ class LabelModel:
         return path
 
     def save_as(self, path: str | os.PathLike, *, force: bool = False) -> Path:
-        """Write to a new ``path`` (refused if it exists, unless ``force``) and autosave there."""
+        """Write to a new ``path`` (refused if it exists, unless ``force``) and autosave there;
+        the recovery file, if any, is deleted."""
         target = Path(path)
         save_points(self.points, target, force=force)
         self.path = target
         self.dirty = False
         self.save_error = None
+        recovery.discard(self.recovery_path)
+        self.recovery_path = None
         self._emit("saved", self._frame)
         return target
 

@@ -2,10 +2,12 @@
 :class:`~utmr.gui.image_view.ImageView`, with the frame list, the point table and the keys.
 
 The layout is ``qt_ui/labeler.ui``. The widget only draws and forwards: every edit goes through
-the model, which records undo steps and autosaves. It can stand alone (``utmr label``) or be a
-page of the workbench: it offers ``image_views()``, ``can_close()`` and ``shutdown()``, takes a
-scan with :meth:`LabelerWidget.set_scan` and the chain's parameters for pre-labelling with
-:meth:`LabelerWidget.set_params`.
+the model, which records undo steps and autosaves (to the scan's recovery file until a labels
+file is chosen; opening the scan again offers to restore it). Nothing above or beside the image
+changes size with its text, so the image never moves under the cursor. It can stand alone
+(``utmr label``) or be a page of the workbench: it offers ``image_views()``, ``can_close()`` and
+``shutdown()``, takes a scan with :meth:`LabelerWidget.set_scan` and the chain's parameters for
+pre-labelling with :meth:`LabelerWidget.set_params`.
 
 Mouse: left click adds a point (on the image, at the sub-pixel position under the cursor);
 left press on a point selects it and dragging moves it (keeping the grab offset); Shift+click
@@ -15,6 +17,8 @@ are in :data:`KEYS`.
 
 from __future__ import annotations
 
+import html
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -22,10 +26,19 @@ import numpy as np
 from PyQt5 import uic
 from PyQt5.QtCore import Qt, QTimer, pyqtSignal
 from PyQt5.QtGui import QBrush, QColor, QKeySequence
-from PyQt5.QtWidgets import QHeaderView, QListWidgetItem, QShortcut, QStyle, QTableWidgetItem, QWidget
+from PyQt5.QtWidgets import (
+    QHeaderView,
+    QListWidgetItem,
+    QMessageBox,
+    QShortcut,
+    QStyle,
+    QTableWidgetItem,
+    QWidget,
+)
 
 from utmr.errors import UtmrError
 from utmr.gui import dialogs
+from utmr.labeler import recovery
 from utmr.labeler.model import (
     EDITED,
     HAND,
@@ -109,6 +122,24 @@ def default_params():
     return Params.defaults(), "defaults"
 
 
+def ask_restore(parent: QWidget | None, scan: Scan, model: LabelModel) -> bool:
+    """Ask whether to restore the unsaved labels of ``scan`` in ``model`` (from its recovery
+    file): True for Restore, False for Discard. Closing the box keeps them (True)."""
+    path = model.recovery_path
+    changed = time.strftime("%Y-%m-%d %H:%M", time.localtime(path.stat().st_mtime))
+    n_points = sum(len(f.points) for f in model.points.frames)
+    box = QMessageBox(QMessageBox.Question, "Restore unsaved labels?",
+                      f"Labels of {scan.name} were never saved to a labels file, but they were "
+                      f"autosaved to\n{path}\n(last change {changed}: {model.n_checked()} of "
+                      f"{model.n_frames} frames checked, {n_points} points).\n\n"
+                      "Restore them? Discard deletes the recovery file.", parent=parent)
+    restore = box.addButton("Restore", QMessageBox.AcceptRole)
+    discard = box.addButton("Discard", QMessageBox.DestructiveRole)
+    box.setDefaultButton(restore)
+    box.exec_()
+    return box.clickedButton() is not discard
+
+
 def keys_html() -> str:
     rows = "".join(f"<tr><td><b>{k}</b></td><td>{v}</td></tr>" for k, v in KEYS)
     return f"<small><table cellspacing='1'>{rows}</table></small>"
@@ -149,6 +180,7 @@ class LabelerWidget(QWidget):
         header.setSectionResizeMode(1, QHeaderView.ResizeToContents)
         header.setSectionResizeMode(2, QHeaderView.Stretch)
         self.keysLabel.setText(keys_html())
+        self.stateBanner.set_banner_text("no scan")
         self._connect()
         self._make_shortcuts()
         self._set_enabled(False)
@@ -266,9 +298,43 @@ class LabelerWidget(QWidget):
 
     def set_scan(self, scan: Scan, points_path: str | Path | None = None) -> None:
         """Label ``scan``: continue the truth file at ``points_path`` (checked against the scan)
-        or start a new one there (None: unsaved until Save As). Raises UtmrError on a bad file."""
-        model = LabelModel.for_scan(scan, points_path, autosave=self.autosaveCheck.isChecked())
+        or start a new one there. Raises UtmrError on a bad file. Without ``points_path`` the
+        labels go to the scan's recovery file until Save As; if it holds labels from an earlier
+        session, the user chooses to restore or discard them."""
+        autosave = self.autosaveCheck.isChecked()
+        if points_path is None:
+            model = self._model_without_file(scan, autosave)
+        else:
+            model = LabelModel.for_scan(scan, points_path, autosave=autosave)
         self.set_model(model, scan)
+
+    def _model_without_file(self, scan: Scan, autosave: bool) -> LabelModel:
+        """A model autosaving to the scan's recovery file: restored from it if the user wants."""
+        path: Path | None = recovery.recovery_path(scan)
+        if path.exists():
+            try:
+                restored = LabelModel.from_recovery(scan, path, autosave=autosave)
+            except UtmrError as error:
+                path = self._set_aside(path, error)
+            else:
+                if ask_restore(self, scan, restored):
+                    return restored
+                recovery.discard(path)
+        return LabelModel.for_scan(scan, recovery_path=path, autosave=autosave)
+
+    def _set_aside(self, path: Path, error: UtmrError) -> Path | None:
+        """Tell the user the recovery file cannot be restored and move it out of the way; the
+        path to autosave to now (None if it could not be moved: then nothing overwrites it)."""
+        try:
+            kept = recovery.set_aside(path)
+        except OSError as move_error:
+            dialogs.error(self, "Cannot restore the unsaved labels",
+                          f"{error}\n\nIt could not be moved aside either ({move_error}), so the new labels "
+                          "are not autosaved anywhere until you choose a file with Save as.")
+            return None
+        dialogs.error(self, "Cannot restore the unsaved labels",
+                      f"{error}\n\nThe file is kept as {kept}; labelling starts afresh.")
+        return path
 
     def set_model(self, model: LabelModel, scan: Scan) -> None:
         """Show ``model`` (a truth file matching ``scan``)."""
@@ -339,6 +405,7 @@ class LabelerWidget(QWidget):
             return False
         if answer == dialogs.SAVE:
             return self.save()
+        self.model.discard_recovery()
         return True
 
     def shutdown(self) -> None:
@@ -372,7 +439,7 @@ class LabelerWidget(QWidget):
         elif event == "selection":
             self._draw_points()
             self._select_table_row()
-        elif event in ("saved", "save_error"):
+        elif event in ("saved", "recovery_saved", "save_error"):
             self._update_file_label()
             if event == "save_error":
                 self._say(self.model.save_error)
@@ -434,8 +501,8 @@ class LabelerWidget(QWidget):
             STATE_LABELLED: f"checked: {n} point{'s' if n != 1 else ''}",
         }[state]
         color, background, _ = STATE_STYLE[state]
-        self.stateBanner.setText(f"Frame {m.frame} ({source}): {text}")
-        self.stateBanner.setStyleSheet(f"background-color: {color}; color: white; font-weight: bold;")
+        self.stateBanner.set_banner_text(f"Frame {m.frame} ({source}): {text}")
+        self.stateBanner.setStyleSheet(f"background-color: {color}; color: white;")
         self.view.setBackgroundBrush(QBrush(background))
 
     def _update_frame_item(self, i: int) -> None:
@@ -476,15 +543,20 @@ class LabelerWidget(QWidget):
 
     def _update_file_label(self) -> None:
         m = self.model
-        if m.path is None:
+        where = m.path or m.recovery_path
+        if m.save_error:
+            text = f"<span style='color:#d32f2f'><b>{html.escape(m.save_error)}</b></span>"
+        elif m.path is None and m.recovery_path is not None:
+            text = (f"<b>no labels file yet</b>: every change is autosaved to the recovery file "
+                    f"{html.escape(str(m.recovery_path))}<br>until Save as... chooses your file")
+        elif m.path is None:
             text = "<b>not saved yet</b>: Save as... to choose the file (then every change is saved)"
-        elif m.save_error:
-            text = f"<span style='color:#d32f2f'><b>{m.save_error}</b></span>"
         elif m.dirty:
-            text = f"{m.path}<br><b>unsaved changes</b>"
+            text = f"{html.escape(str(m.path))}<br><b>unsaved changes</b>"
         else:
-            text = f"{m.path}<br>{'autosaved' if m.autosave else 'saved'}"
+            text = f"{html.escape(str(m.path))}<br>{'autosaved' if m.autosave else 'saved'}"
         self.fileLabel.setText(text)
+        self.fileLabel.setToolTip(str(where) if where is not None else "")
         self.saveButton.setEnabled(m.path is not None and m.dirty)
         self.title_changed.emit(self.title())
 
@@ -770,7 +842,7 @@ class LabelerWidget(QWidget):
     def save_as_dialog(self) -> bool:
         if self.model is None:
             return False
-        start = str(self.model.path or Path.cwd() / f"{_safe_name(self.scan.name)}.truth.json")
+        start = str(self.model.path or Path.cwd() / f"{recovery.safe_name(self.scan.name)}.truth.json")
         path = dialogs.save_file(self, "Save labels as", start, "utmr points (*.json)")
         if not path:
             return False
@@ -802,7 +874,7 @@ class LabelerWidget(QWidget):
     def export_dialog(self) -> None:
         if self.model is None:
             return
-        base = self.model.path.with_suffix("") if self.model.path else Path.cwd() / _safe_name(self.scan.name)
+        base = self.model.path.with_suffix("") if self.model.path else Path.cwd() / recovery.safe_name(self.scan.name)
         path = dialogs.save_file(self, "Export 3D Slicer markups", f"{base}.mrk.json", "Slicer markups (*.mrk.json)")
         if not path:
             return
@@ -830,10 +902,6 @@ class LabelerWidget(QWidget):
             dialogs.error(self, "Cannot use the preset", str(error))
 
 
-def _safe_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "labels"
-
-
 def run_standalone(scan: Scan, points_path: str | Path | None, *, autosave: bool = True):
     """A main window with the labeller and the visualiser as tabs (for ``utmr label``); the
     visualiser shows the labeller's truth as it is now. Returns the window (not shown)."""
@@ -852,7 +920,8 @@ def run_standalone(scan: Scan, points_path: str | Path | None, *, autosave: bool
             self.setCentralWidget(self.tabs)
             self.labeler.autosaveCheck.setChecked(autosave)
             self.labeler.title_changed.connect(self.setWindowTitle)
-            self.labeler.message.connect(lambda text: self.statusBar().showMessage(text, 8000))
+            status = self.statusBar()  # made now: made by the first message, it would shift the image
+            self.labeler.message.connect(lambda text: status.showMessage(text, 8000))
             self.tabs.currentChanged.connect(self._tab_changed)
             menu = self.menuBar().addMenu("&File")
             for text, keys, slot in (
