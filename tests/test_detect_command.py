@@ -129,8 +129,7 @@ def test_file_system_errors_are_one_line_naming_the_path(png_scan, preset, tmp_p
     blocker.write_text("")
     assert main(["detect", str(png_scan), "--params", str(preset), "--out", str(blocker / "det.json")]) == 1
     err = capsys.readouterr().err.split("\r")[-1]  # after the progress bar
-    assert err.strip() == (f"utmr detect: error: {blocker / 'det.json'}: cannot create its folder {blocker} "
-                           "(File exists)")
+    assert err.strip() == f"utmr detect: error: {blocker / 'det.json'}: cannot write it: {blocker} is a file, not a folder"
 
 
 def test_bad_preset_names_the_file(png_scan, tmp_path, capsys):

@@ -3,7 +3,9 @@ folder (here tmp_path, through $UTMR_DATA_DIR) after every change; opening the s
 to restore them (real clicks on the Restore / Discard box); Save as deletes the file; a corrupt
 one is a message naming it. The model parts run without Qt."""
 
+import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -73,8 +75,28 @@ def answer_box(qtbot, button_text, seen, screenshot=None):
 
 def test_recovery_file_is_named_from_the_scan_in_the_data_folder(isolated):
     path = recovery.recovery_path(make_scan())
-    assert path == isolated / "labeller-recovery" / "phantom_7_a_160x160_4f.truth.json"
+    assert path.parent == isolated / "labeller-recovery"
+    assert path.name.startswith("phantom_7_a_160x160_4f_") and path.name.endswith(".truth.json")
+    assert recovery.recovery_path(make_scan()) == path
     assert recovery.recovery_path(make_scan(n=5)) != path and recovery.recovery_path(make_scan(size=80)) != path
+
+
+def test_scans_that_share_a_name_do_not_share_a_recovery_file(isolated):
+    a = make_scan()
+    b = dataclasses.replace(a, path=Path("/data/other/series"))
+    c = dataclasses.replace(a, path=Path("/data/one/series"))
+    colon, slash = dataclasses.replace(a, name="a:b"), dataclasses.replace(a, name="a/b")
+    names = {recovery.recovery_path(s).name for s in (a, b, c, colon, slash)}
+    assert len(names) == 5
+
+
+def test_files_set_aside_never_replace_each_other(tmp_path):
+    path = tmp_path / "x.truth.json"
+    kept = []
+    for text in ("first", "second"):
+        path.write_text(text)
+        kept.append(recovery.set_aside(path))
+    assert kept[0] != kept[1] and [k.read_text() for k in kept] == ["first", "second"] and not path.exists()
 
 
 def test_model_without_a_file_writes_the_recovery_file_after_every_change(tmp_path):
@@ -237,8 +259,8 @@ def test_corrupt_recovery_file_is_a_message_naming_it_not_a_crash(qtbot, monkeyp
     monkeypatch.setattr(widget_module, "ask_restore", lambda *a: pytest.fail("offered an unreadable file"))
     second = open_labeler(qtbot, scan)
     assert len(errors) == 1 and errors[0].startswith(f"{path}: ") and problem in errors[0]
-    kept = path.with_name(path.name + recovery.UNREADABLE_SUFFIX)
-    assert str(kept) in errors[0] and kept.exists() and not path.exists()
+    [kept] = path.parent.glob(path.name + ".*" + recovery.UNREADABLE_SUFFIX)
+    assert str(kept) in errors[0] and not path.exists()
     assert second.model.n_checked() == 0 and second.model.recovery_path == path
     click_image(second, *TARGETS[1])
     assert len(load_points(path).frames[0].points) == 1

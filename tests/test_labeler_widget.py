@@ -4,6 +4,8 @@ pre-label through the worker, closing; a screenshot on the shared real series.""
 
 import json
 
+import os
+
 import numpy as np
 import pytest
 from PyQt5.QtCore import QPoint, QPointF, Qt
@@ -291,6 +293,21 @@ def test_save_as_and_export_through_dialogs(labeler, tmp_path, monkeypatch):
     labeler.export_dialog()  # the synthetic scan has no DICOM geometry
     assert errors and "no patient geometry" in errors[0]
     assert not (tmp_path / "x.mrk.json").exists()
+
+
+def test_a_failed_save_says_why_and_keeps_the_labels(labeler, tmp_path, monkeypatch):
+    errors = []
+    monkeypatch.setattr(dialogs, "error", lambda parent, title, text: errors.append(text))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setattr(dialogs, "save_file", lambda *a: str(blocker / "labels.json"))  # cannot exist
+    labeler.model.add_point(3.0, 4.0)
+    assert not labeler.save_as_dialog()
+    assert errors and "labels.json" in errors[0] and "is a file, not a folder" in errors[0]
+    monkeypatch.setattr(os, "replace", lambda *a: (_ for _ in ()).throw(OSError(28, "No space left on device")))
+    assert not labeler.save()  # to its labels file, which the fixture gave it
+    assert "truth.json: cannot write it (No space left on device)" in errors[1]
+    assert labeler.model.points.frames[0].points.tolist() == [[3.0, 4.0]]
 
 
 def test_standalone_window_and_screenshot_on_the_real_series(qtbot, kcl_series, tmp_path, screenshot_dir):

@@ -303,7 +303,7 @@ def test_atomic_write_leaves_old_file_when_write_fails(tmp_path, monkeypatch):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(utmr.atomic.os, "fsync", broken_fsync)
-    with pytest.raises(OSError):
+    with pytest.raises(UtmrError, match="t.json: cannot write it .No space left on device."):
         save_points(changed, path, force=True)
     monkeypatch.undo()
     assert path.read_bytes() == before

@@ -178,8 +178,27 @@ def test_running_plan_reaches_every_half_width_by_shifts_no_wider_than_the_windo
 
 def test_label_type_is_16_bit_while_every_part_label_fits():
     assert _label_type((192, 132)) == cv2.CV_16U
-    assert _label_type((510, 514)) == cv2.CV_16U  # 255 x 257 = 65535 blocks
+    assert _label_type((510, 512)) == cv2.CV_16U  # 255 x 256 = 65280 blocks
+    assert _label_type((510, 514)) == cv2.CV_32S  # 255 x 257 = 65535: OpenCV needs fewer labels
     assert _label_type((512, 512)) == cv2.CV_32S
+
+
+def test_closing_survives_a_part_in_every_2_x_2_block():
+    # the most parts a box can hold: one isolated added pixel per 2 x 2 block (65535 here)
+    box = np.ones((510, 514), np.uint8)
+    box[::2, ::2] = 0
+    assert np.array_equal(_closed_small(box, 3, 10), np.ones_like(box))
+
+
+def test_closing_drops_many_large_added_parts_at_once():
+    box = np.ones((60, 90), np.uint8)
+    box[2:-2:4, 2:-2:4] = 0  # 2-pixel holes: 308 parts too large for a limit of 1 px
+    box[2:-2:4, 3:-2:4] = 0
+    box[40, 40] = 0  # and one small hole, kept
+    closed = _closed_small(box, 3, 1)
+    expected = box.copy()
+    expected[40, 40] = 1
+    assert np.array_equal(closed, expected)
 
 
 @pytest.mark.parametrize("max_area", [1, 3, 40])

@@ -44,14 +44,25 @@ def _fsync_dir(folder: Path) -> None:
             os.close(fd)
 
 
+def _why(error: OSError) -> str:
+    return error.strerror or str(error)
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename). Returns the path."""
+    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename). Returns the path.
+    A file-system failure (no room, read-only, a file where the folder should be) raises
+    :class:`UtmrError` naming ``path``, with the old file, if any, untouched."""
     target = Path(path)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UtmrError(f"{target}: cannot write it: {target.parent} is a file, not a folder") from None
     except OSError as error:
-        raise UtmrError(f"{target}: cannot create its folder {target.parent} ({error.strerror or error})") from None
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        raise UtmrError(f"{target}: cannot create its folder {target.parent} ({_why(error)})") from None
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as error:
+        raise UtmrError(f"{target}: cannot write in {target.parent} ({_why(error)})") from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
         with os.fdopen(fd, "wb") as handle:
@@ -59,9 +70,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp_name, target)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp_name)
+        if isinstance(error, OSError):
+            raise UtmrError(f"{target}: cannot write it ({_why(error)}); the old file, if any, is untouched") from None
         raise
     _fsync_dir(target.parent)
     return target

@@ -3,7 +3,8 @@
 Until the user chooses a file with Save as, the labeller autosaves every change to the scan's
 recovery file, so a crash or kill loses nothing. The files are ordinary truth points files
 (:func:`utmr.points.save_points`, atomic) in ``<data folder>/labeller-recovery/``, one per scan,
-named from the scan's name, image size and frame count. The data folder is ``$UTMR_DATA_DIR``
+named from the scan's name, image size and frame count and a digest of its full name and the
+path it was read from (so two scans that share a name do not share a file). The data folder is ``$UTMR_DATA_DIR``
 when set (tests point it into a temporary folder), else the user's data folder
 (``QStandardPaths.GenericDataLocation``/utmr, e.g. ``~/.local/share/utmr``).
 """
@@ -11,7 +12,9 @@ when set (tests point it into a temporary folder), else the user's data folder
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import time
 from pathlib import Path
 
 from utmr.errors import UtmrError
@@ -42,7 +45,9 @@ def data_folder() -> Path:
 def recovery_path(scan, folder: str | os.PathLike | None = None) -> Path:
     """The recovery file of ``scan`` under ``folder`` (default :func:`data_folder`)."""
     width, height = (int(v) for v in scan.image_size)
-    key = f"{safe_name(str(scan.name))[:MAX_NAME_CHARS]}_{width}x{height}_{int(scan.n_frames)}f"
+    source = "" if getattr(scan, "path", None) is None else str(Path(scan.path).resolve())
+    digest = hashlib.sha1(f"{scan.name}\n{source}".encode("utf-8")).hexdigest()[:10]
+    key = f"{safe_name(str(scan.name))[:MAX_NAME_CHARS]}_{width}x{height}_{int(scan.n_frames)}f_{digest}"
     return Path(folder if folder is not None else data_folder()) / FOLDER / f"{key}.truth.json"
 
 
@@ -57,11 +62,16 @@ def load_recovery(path: str | os.PathLike, scan) -> PointsFile:
 
 
 def set_aside(path: str | os.PathLike) -> Path:
-    """Rename an unreadable recovery file out of the way (kept for inspection); the new name."""
+    """Rename an unreadable recovery file out of the way (kept for inspection, under a name of
+    its own: an earlier one set aside is never replaced); the new name."""
     source = Path(path)
-    target = source.with_name(source.name + UNREADABLE_SUFFIX)
-    os.replace(source, target)
-    return target
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for n in range(1000):
+        target = source.with_name(f"{source.name}.{stamp}{f'-{n}' if n else ''}{UNREADABLE_SUFFIX}")
+        if not target.exists():
+            os.replace(source, target)
+            return target
+    raise UtmrError(f"{source}: cannot set it aside: too many unreadable copies beside it")
 
 
 def discard(path: str | os.PathLike | None) -> None:

@@ -74,16 +74,25 @@ def _closed_small(box: np.ndarray, size: int, max_area_px: int) -> np.ndarray:
         return closed
     added = np.greater(closed, box).view(np.uint8)
     n, labels = cv2.connectedComponents(added, connectivity=8, ltype=_label_type(added.shape))
-    for part in np.flatnonzero(np.bincount(labels.ravel(), minlength=n)[1:] > max_area_px).tolist():
-        closed[labels == part + 1] = 0
-    return np.bitwise_or(closed, box, out=closed)
+    large = np.flatnonzero(np.bincount(labels.ravel(), minlength=n)[1:] > max_area_px) + 1
+    if len(large) <= _FEW_PARTS:  # the usual case: zero the few large parts one by one
+        for part in large.tolist():
+            closed[labels == part] = 0
+        return np.bitwise_or(closed, box, out=closed)
+    keep = np.ones(n, np.uint8)  # many: one look-up over the box
+    keep[0] = 0
+    keep[large] = 0
+    return box | keep[labels]
+
+
+_FEW_PARTS = 4  # up to this many large added parts are zeroed one by one, more through a table
 
 
 def _label_type(shape) -> int:
     """The label type for 8-connected parts of an image of ``shape``: ``cv2.CV_16U`` when every
     label fits (a 2 x 2 block holds pixels of one part at most), else ``cv2.CV_32S``."""
-    rows, cols = shape
-    return cv2.CV_16U if -(-rows // 2) * -(-cols // 2) <= 0xFFFF else cv2.CV_32S
+    rows, cols = shape  # OpenCV wants the count of labels, background included, below 0xFFFF
+    return cv2.CV_16U if -(-rows // 2) * -(-cols // 2) < 0xFFFF else cv2.CV_32S
 
 
 def _closed(box: np.ndarray, size: int) -> np.ndarray:
