@@ -71,7 +71,7 @@ def test_force_never_deletes_files_utmr_did_not_write(tmp_path):
     with atomic_directory(out) as tmp:
         (tmp / "a.png").write_bytes(b"x")
     (out / "notes.txt").write_text("added by hand")
-    with pytest.raises(UtmrError, match=r"did not write \(notes.txt\)"):
+    with pytest.raises(UtmrError, match=r"did not write or that were changed since \(notes.txt\)"):
         with atomic_directory(out, force=True):
             pass
     assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "a.png", "notes.txt"]
@@ -120,3 +120,45 @@ def test_refuse_existing(tmp_path):
     refuse_existing(path, force=True)
     with pytest.raises(UtmrError, match="is a folder"):
         refuse_existing(tmp_path, force=True)
+
+
+def test_force_refuses_an_earlier_output_whose_files_were_changed(tmp_path):
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        (tmp / "a.png").write_bytes(b"x")
+        (tmp / "plots").mkdir()
+        (tmp / "plots" / "p.png").write_bytes(b"y")
+    (out / "a.png").write_bytes(b"edited by hand")
+    with pytest.raises(UtmrError, match=r"changed since \(a.png\)"):
+        with atomic_directory(out, force=True):
+            pass
+    assert (out / "a.png").read_bytes() == b"edited by hand"
+    (out / "a.png").unlink()
+    import shutil
+    shutil.rmtree(out / "plots")
+    (out / "plots").write_text("my notes, where the plots folder was")
+    with pytest.raises(UtmrError, match=r"changed since \(plots\)"):
+        with atomic_directory(out, force=True):
+            pass
+    assert (out / "plots").read_text().startswith("my notes")
+
+
+def test_a_folder_filled_meanwhile_is_not_replaced_without_force(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(UtmrError, match="not empty"):
+        with atomic_directory(out) as tmp:
+            (tmp / "mine.png").write_bytes(b"x")
+            out.mkdir()
+            (out / "theirs.png").write_bytes(b"y")  # another run finished first
+    assert [p.name for p in out.iterdir()] == ["theirs.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_an_output_folder_may_not_hold_an_input(tmp_path):
+    from utmr.atomic import check_not_holding
+
+    source = tmp_path / "series" / "IM_0001"
+    check_not_holding(tmp_path / "out", [source, None])
+    for out in (tmp_path / "series", tmp_path):
+        with pytest.raises(UtmrError, match="holds the input"):
+            check_not_holding(out, [source])

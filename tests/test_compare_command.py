@@ -131,3 +131,9 @@ def test_other_scan_name_is_a_warning(files, capsys):
     err = capsys.readouterr().err
     assert rc == 0
     assert f"warning: {files / 'elsewhere.json'} is for scan 'another scan', {files / 'truth.json'} for 't'" in err
+
+
+def test_out_may_not_hold_the_inputs(files, capsys):
+    args = ["compare", str(files / "truth.json"), str(files / "det.json"), "--out", str(files), "--force"]
+    assert main(args) == 1
+    assert "holds the input" in capsys.readouterr().err and (files / "truth.json").is_file()

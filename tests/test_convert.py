@@ -77,6 +77,16 @@ def test_refuses_non_empty_output_unless_forced(kcl_scan, tmp_path):
     assert _leftovers(tmp_path) == []
 
 
+def test_refuses_to_write_over_its_own_source(tmp_path):
+    from utmr.phantom import generate_phantom, write_phantom
+    from utmr.scan import read_scan
+
+    source = write_phantom(generate_phantom("good_contrast", n_frames=2), tmp_path / "demo")
+    with pytest.raises(UtmrError, match="holds the input"):
+        convert_scan(read_scan(source), source, video=False, force=True)
+    assert (source / "truth.json").is_file() and (source / "IM_0001").is_file()
+
+
 def test_cancelled_or_failed_run_leaves_nothing(kcl_scan, tmp_path):
     out = tmp_path / "out"
     calls = []

@@ -102,7 +102,7 @@ def test_asks_before_replacing_a_non_empty_output(page, qtbot, tmp_path, monkeyp
     (out / "keep.txt").unlink()
     convert_scan(Scan.from_arrays(frames[:2], frame_interval_s=0.5), out, video=False)  # an earlier conversion
     page.convert()
-    assert asked and "earlier conversion" in asked[0]
+    assert asked and "utmr wrote earlier" in asked[0]
     assert "kept" in page.statusLabel.text() and len(list(out.glob("*.png"))) == 2
     monkeypatch.setattr(dialogs, "confirm", lambda *a: True)
     page.convert()

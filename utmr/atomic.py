@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -93,12 +94,18 @@ def atomic_write_json(path: str | os.PathLike, document: Any) -> Path:
 OUTPUT_RECORD = ".utmr-output.json"  # in every folder atomic_directory builds: what it holds
 
 
-def _contents(folder: Path) -> set[str]:
-    """Every file and folder under ``folder``, as paths relative to it (``/``-separated)."""
-    found = set()
+def _contents(folder: Path) -> dict[str, list[int] | None]:
+    """Every file and folder under ``folder``, by path relative to it (``/``-separated): a
+    file's ``[size in bytes, modification time in ns]``, None for a folder. Symbolic links are
+    listed as files (their own size and time), never followed."""
+    found: dict[str, list[int] | None] = {}
     for root, dirs, files in os.walk(folder):
         base = Path(root).relative_to(folder)
-        found.update((base / name).as_posix() for name in dirs + files)
+        for name in dirs + files:
+            path = Path(root) / name
+            info = path.lstat()
+            is_folder = name in dirs and not path.is_symlink()
+            found[(base / name).as_posix()] = None if is_folder else [info.st_size, info.st_mtime_ns]
     return found
 
 
@@ -116,18 +123,34 @@ def _fsync_tree(folder: Path) -> None:
 
 def _check_replaceable(target: Path) -> None:
     """Raise :class:`UtmrError` unless the folder ``target`` is one utmr built and nobody has
-    added anything to since: only such a folder may be replaced with ``force``."""
+    added or changed anything in since: only such a folder may be replaced with ``force``."""
     record = target / OUTPUT_RECORD
     try:
-        written = set(json.loads(record.read_text(encoding="utf-8"))["contents"])
+        written = json.loads(record.read_text(encoding="utf-8"))["contents"]
+        if not isinstance(written, dict):
+            raise TypeError
     except (OSError, ValueError, KeyError, TypeError):
         raise UtmrError(f"{target}: folder is not empty and utmr did not write it (no readable {OUTPUT_RECORD}); "
                         "not replacing it even with --force: choose a new or empty folder") from None
-    foreign = sorted(_contents(target) - written - {OUTPUT_RECORD})
+    now = _contents(target)
+    now.pop(OUTPUT_RECORD, None)
+    foreign = sorted(path for path, info in now.items() if path not in written or written[path] != info)
     if foreign:
         listed = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-        raise UtmrError(f"{target}: holds files utmr did not write ({listed}); not replacing it even with "
-                        "--force: move them away or choose another folder")
+        raise UtmrError(f"{target}: holds files utmr did not write or that were changed since ({listed}); "
+                        "not replacing it even with --force: move them away or choose another folder")
+
+
+def check_not_holding(target: str | os.PathLike, inputs) -> None:
+    """Raise :class:`UtmrError` if the output folder ``target`` is, or holds, one of the
+    ``inputs`` (paths of files or folders a command reads): replacing it would delete them."""
+    out = Path(target).resolve()
+    for source in inputs:
+        if source is None:
+            continue
+        path = Path(source).resolve()
+        if path == out or out in path.parents:
+            raise UtmrError(f"{out}: holds the input {path}; write the output to another folder")
 
 
 def check_folder_target(path: str | os.PathLike, force: bool) -> Path:
@@ -170,12 +193,13 @@ def atomic_directory(path: str | os.PathLike, force: bool = False) -> Iterator[P
     try:
         yield tmp
         _fsync_tree(tmp)
-        atomic_write_json(tmp / OUTPUT_RECORD, {"format": "utmr.output", "version": 1,
-                                                "contents": sorted(_contents(tmp))})
+        atomic_write_json(tmp / OUTPUT_RECORD, {"format": "utmr.output", "version": 1, "contents": _contents(tmp)})
         if target.exists():
-            if any(target.iterdir()):
+            if any(target.iterdir()):  # again: something may have written there meanwhile
+                if not force:
+                    raise UtmrError(f"{target}: folder is not empty; not overwriting (use --force to replace it)")
                 _check_replaceable(target)
-            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
             os.replace(target, old)
         os.replace(tmp, target)
     except BaseException:
@@ -186,4 +210,7 @@ def atomic_directory(path: str | os.PathLike, force: bool = False) -> Iterator[P
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+        if old.exists():
+            warnings.warn(f"{target}: replaced, but the earlier output could not all be deleted; it is left in {old}",
+                          stacklevel=3)
     _fsync_dir(target.parent)

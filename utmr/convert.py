@@ -16,7 +16,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from utmr.atomic import atomic_directory
+from utmr.atomic import atomic_directory, check_not_holding
 from utmr.errors import UtmrError
 from utmr.scan import MANIFEST_NAME, Scan, Window
 
@@ -117,6 +117,7 @@ def convert_scan(
     if fps <= 0:
         raise UtmrError(f"--fps must be positive, not {fps}")
     out_dir = Path(out_dir)
+    check_not_holding(out_dir, [scan.path])
     total = scan.n_frames + (1 if video else 0)
     names: list[str] = []
     with atomic_directory(out_dir, force=force) as tmp:

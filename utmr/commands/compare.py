@@ -54,10 +54,13 @@ def _labels(paths: list[str], given: list[str] | None) -> list[str]:
 
 
 def run(args) -> int:
+    from utmr.atomic import check_not_holding
     from utmr.compare import score_run
     from utmr.compare.report import format_summary, run_t_tests, write_report
     from utmr.points import load_points
 
+    if args.out:
+        check_not_holding(args.out, [args.truth, *args.detections])
     truth = load_points(args.truth)
     labels = _labels(args.detections, args.label)
     scores = []

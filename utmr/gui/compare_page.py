@@ -467,7 +467,7 @@ class ComparePage(QWidget):
                 dialogs.error(self, "Cannot write the report there", str(error))
                 return None
             if not dialogs.confirm(self, "Replace the folder?",
-                                   f"{target} holds an earlier report. Replace it with this one?"):
+                                   f"{target} holds files utmr wrote earlier (and nothing else). Replace them with this report?"):
                 return None
             force = True
         scores = self.scores

@@ -214,7 +214,7 @@ class ConverterPage(QWidget):
                 self.log(f"not converted: {error}")
                 return
             if not dialogs.confirm(self, "Replace the output folder?",
-                                   f"{out} holds an earlier conversion. Replace it with this one?"):
+                                   f"{out} holds files utmr wrote earlier (and nothing else). Replace them with this conversion?"):
                 self._status("Not converted: the output folder was kept as it was.")
                 return
             force = True
