@@ -11,7 +11,8 @@ import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# the labeller's recovery files (utmr.labeler.recovery) go here, never into the user's own folder
+# the per-user data folder (the labeller's recovery files, utmr.labeler.recovery) is never the
+# user's own: a temporary one for the run, and each test's own (private_data_folder)
 os.environ["UTMR_DATA_DIR"] = tempfile.mkdtemp(prefix="utmr-test-data-")
 atexit.register(shutil.rmtree, os.environ["UTMR_DATA_DIR"], True)
 
@@ -19,6 +20,12 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
 KCL_SERIES = SHARED_DATA / "kcl_tse_wire"
 SCREENSHOTS = PROJECT_ROOT / "test-output" / "screenshots"
+
+
+@pytest.fixture(autouse=True)
+def private_data_folder(tmp_path_factory, monkeypatch):
+    """Each test's own per-user data folder: one test's recovery files cannot reach another."""
+    monkeypatch.setenv("UTMR_DATA_DIR", str(tmp_path_factory.mktemp("utmr-data")))
 
 
 @pytest.fixture(scope="session")

@@ -220,6 +220,19 @@ def test_unsaved_parameters_that_do_not_fit_are_asked_about(window, qtbot, tmp_p
     assert "Do not fit this scan" in player.presetLabel.text()
 
 
+def test_edits_made_while_the_phantom_is_made_are_asked_about(window, qtbot, monkeypatch):
+    player = window.page("player")
+    player.load_preset_file(preset_path("kcl"))
+    asked = []
+    monkeypatch.setattr(dialogs, "save_discard_cancel", lambda *a: asked.append(a[2]) or dialogs.CANCEL)
+    window.actionOpenPhantom.trigger()
+    player.panel.set_value("edges.low_threshold", 61.0)  # while the phantom is being made
+    qtbot.waitUntil(lambda: not window.reading(), timeout=WAIT_MS)
+    assert asked and "using the phantom's preset" in asked[0]
+    assert window.session.preset_name == "kcl" and window.session.params["edges"]["low_threshold"] == 61.0
+    assert "kept the unsaved parameters kcl" in window.message()
+
+
 def test_a_named_preset_is_used_for_the_first_scan_whatever_it_fits(qtbot, settings, kcl_series, monkeypatch):
     window = create_window(kcl_series, preset_path("phantom"), settings=settings)
     qtbot.waitUntil(lambda: not window.reading(), timeout=60_000)

@@ -374,16 +374,17 @@ class MainWindow(QMainWindow):
         scores against it at once), and with its preset unless ``with_preset`` is false."""
         from utmr.gui.app import PHANTOM_TRUTH_LABEL, phantom_preset, phantom_scan_and_truth
 
-        player = self.pages.get("player")
-        if with_preset and player is not None and not player._settle_unsaved("using the phantom's preset"):
-            return None
-
         def done(made) -> None:
             scan, truth = made
             self.session.set_scan(scan, truth, PHANTOM_TRUTH_LABEL)
-            if with_preset:
-                self._player_call("apply_preset", *phantom_preset())
-            self.show_message(f"Opened the built-in phantom: {scan.n_frames} frames")
+            kept = ""
+            if with_preset:  # asked now, not before: edits made while the phantom was made count too
+                player = self.pages.get("player")
+                if player is None or player._settle_unsaved("using the phantom's preset"):
+                    self._player_call("apply_preset", *phantom_preset())
+                else:
+                    kept = f"; kept the unsaved parameters {self.session.preset_title()}"
+            self.show_message(f"Opened the built-in phantom: {scan.n_frames} frames{kept}")
             self.show_page("player")
 
         return self._read_in_worker(lambda progress, cancelled: phantom_scan_and_truth(), "the built-in phantom",
