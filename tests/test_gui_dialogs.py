@@ -43,3 +43,9 @@ def test_names_the_dialog_itself_checked_are_not_asked_about_again(answers, tmp_
     assert answers["asked"] == []
     answers["name"] = ("", "")
     assert dialogs.save_file(None, "Save", "", "Presets (*.json)") is None  # cancelled
+
+
+def test_a_name_with_the_last_part_of_a_longer_suffix_gets_the_whole(answers, tmp_path):
+    for typed, expected in (("x.json", "x.mrk.json"), ("x", "x.mrk.json"), ("x.mrk.json", "x.mrk.json")):
+        answers["name"] = (str(tmp_path / typed), "Slicer markups (*.mrk.json)")
+        assert dialogs.save_file(None, "Export", "", "Slicer markups (*.mrk.json)") == str(tmp_path / expected)

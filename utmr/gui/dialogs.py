@@ -50,14 +50,16 @@ def save_name(parent: QWidget | None, title: str, start: str, filters: str) -> t
 def save_file(parent: QWidget | None, title: str, start: str, filters: str) -> str | None:
     """A file name to write, ending in the chosen filter's suffix (``"Presets (*.json)"``:
     ``mine`` becomes ``mine.json``); replacing an existing file of that final name has been
-    agreed to (None if not, or if the dialog was cancelled)."""
+    agreed to (None if not, or if the dialog was cancelled). A name ending in only the last part
+    of a longer suffix gets the whole (``x.json`` -> ``x.mrk.json`` for ``*.mrk.json``)."""
     path, chosen = save_name(parent, title, start, filters)
     if not path:
         return None
     suffix = filter_suffix(chosen or filters)
     if suffix is None or path.lower().endswith(suffix.lower()):
         return path
-    path += suffix
+    last = "." + suffix.rsplit(".", 1)[1]  # "x.json" for "*.mrk.json" becomes "x.mrk.json"
+    path = (path[:-len(last)] if path.lower().endswith(last.lower()) else path) + suffix
     if Path(path).exists() and not confirm(parent, title, f"{path} already exists. Replace it?"):
         return None
     return path
