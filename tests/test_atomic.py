@@ -162,3 +162,23 @@ def test_an_output_folder_may_not_hold_an_input(tmp_path):
     for out in (tmp_path / "series", tmp_path):
         with pytest.raises(UtmrError, match="holds the input"):
             check_not_holding(out, [source])
+
+
+def test_a_failed_move_aside_leaves_the_old_folder_and_nothing_else(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        (tmp / "old.png").write_bytes(b"x")
+    real_replace = os.replace
+
+    def refuse_moving_out(src, dst):
+        if str(dst).endswith(".old"):
+            raise OSError(1, "Operation not permitted")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", refuse_moving_out)
+    with pytest.raises(OSError, match="not permitted"):
+        with atomic_directory(out, force=True) as tmp:
+            (tmp / "new.png").write_bytes(b"y")
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "old.png"]

@@ -177,9 +177,9 @@ def atomic_directory(path: str | os.PathLike, force: bool = False) -> Iterator[P
     Yields the temporary folder to fill (files written into it by any means are fsynced before
     the rename). If the block raises (or is interrupted), or the final rename fails, the
     temporary folder is removed and ``path`` is untouched. The finished folder records what it
-    holds (:data:`OUTPUT_RECORD`, a hidden file). An existing non-empty
-    ``path`` is refused unless ``force``, and even then unless it is such a record-holding
-    folder with nothing added to it: utmr never deletes files it did not write. The current
+    holds, with each file's size and time (:data:`OUTPUT_RECORD`, a hidden file). An existing
+    non-empty ``path`` is refused unless ``force``, and even then unless it is such a folder with
+    nothing added or changed in it: utmr never deletes files it did not write. The current
     folder, or one holding it, is refused.
     """
     target = check_folder_target(path, force)
@@ -203,8 +203,12 @@ def atomic_directory(path: str | os.PathLike, force: bool = False) -> Iterator[P
             os.replace(target, old)
         os.replace(tmp, target)
     except BaseException:
-        if old is not None and not target.exists():
-            os.replace(old, target)
+        if old is not None:
+            if not target.exists():  # moved aside, not replaced: put it back
+                os.replace(old, target)
+            else:  # the move aside failed: only the empty placeholder is there
+                with contextlib.suppress(OSError):
+                    old.rmdir()
             old = None
         shutil.rmtree(tmp, ignore_errors=True)
         raise
