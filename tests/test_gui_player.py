@@ -24,6 +24,7 @@ from utmr.pipeline.params import load_preset
 from utmr.pipeline.result import IMAGE_NAMES
 from utmr.points import check_matches_scan, load_points
 from utmr.resources import preset_path
+from utmr.scan import Scan
 
 WAIT_MS = 10_000
 
@@ -332,6 +333,19 @@ def test_status_bar_shows_the_value_under_the_cursor(player, window, qtbot):
     assert window.cursorStatus.text() == "" and not window.cursorStatus.isVisible()  # room for messages
 
 
+def test_scanner_mode_is_kept_across_a_scan_without_acquisition_times(window, qtbot):
+    player = window.page("player")
+    assert player.scannerCheck.isChecked()
+    with qtbot.waitSignal(player.rendered, timeout=WAIT_MS):
+        window.session.set_scan(Scan.from_arrays(np.zeros((3, 20, 20), np.float32), name="no times"))
+    assert not player.scannerCheck.isEnabled() and player.scannerCheck.isChecked()
+    assert player.playback.mode == "fixed" and player.baseFpsSpin.isEnabled()
+    with qtbot.waitSignal(player.rendered, timeout=WAIT_MS):
+        window.session.set_scan(phantom().to_scan())
+    assert player.scannerCheck.isEnabled() and player.playback.mode == "scanner"
+    assert not player.baseFpsSpin.isEnabled()
+
+
 def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_dir):
     player = window.page("player")
     kcl = preset_path("kcl")
@@ -344,6 +358,7 @@ def test_real_series_plays_in_the_player(window, qtbot, kcl_series, screenshot_d
     scan = window.session.scan
     assert scan.n_frames == 100 and scan.shape == (320, 320)
     assert player.scannerCheck.isEnabled()
+    assert player.playback.mode == "scanner" and not player.baseFpsSpin.isEnabled()  # the scan's own rate
     player.seek(5)
     settle(player, qtbot)
     assert player.reply.request.frame == 5

@@ -334,10 +334,9 @@ class PlayerPage(QWidget):
         self.scannerCheck.setToolTip(
             (f"Scanner mode: play at the scan's own frame interval ({interval:.3g} s, from the acquisition "
              "times) (S)") if available else "Scanner mode needs acquisition times; this scan has none")
-        if available and self.scannerCheck.isChecked():
+        if available and self.scannerCheck.isChecked():  # the box keeps the user's choice for the next scan
             self.playback.set_mode("scanner", time.monotonic())
-        elif not available:
-            self.scannerCheck.setChecked(False)
+        self.baseFpsSpin.setEnabled(not (available and self.scannerCheck.isChecked()))
         with _blocked(self.seekSlider):
             self.seekSlider.setRange(0, scan.n_frames - 1)
             self.seekSlider.setValue(0)
@@ -601,7 +600,7 @@ class PlayerPage(QWidget):
         if self.playback is not None:
             self.playback.set_mode("scanner" if on and self.playback.scanner_available else "fixed",
                                    time.monotonic())
-        self.baseFpsSpin.setEnabled(not on)
+        self.baseFpsSpin.setEnabled(not (on and self.scannerCheck.isEnabled()))
 
     def _every_frame_toggled(self, on: bool) -> None:
         if self.playback is not None:
