@@ -91,18 +91,22 @@ def test_current_folder_and_dot_paths(tmp_path, monkeypatch):
     assert sorted(p.name for p in here.iterdir()) == ["out"]
 
 
-def test_failed_final_rename_leaves_the_old_folder_and_no_temporary(tmp_path, monkeypatch):
+@pytest.mark.parametrize("refused", [
+    lambda src, dst: str(src).endswith(".partial"),  # the final rename of the new folder
+    lambda src, dst: str(dst).endswith(".old"),  # moving the earlier output aside
+], ids=["final rename", "move aside"])
+def test_a_failed_rename_leaves_the_old_folder_and_nothing_else(tmp_path, monkeypatch, refused):
     out = tmp_path / "out"
     with atomic_directory(out) as tmp:
         (tmp / "old.png").write_bytes(b"x")
     real_replace = os.replace
 
-    def refuse_second(src, dst):
-        if str(src).endswith(".partial"):
+    def replace(src, dst):
+        if refused(src, dst):
             raise OSError(16, "Device or resource busy")
         real_replace(src, dst)
 
-    monkeypatch.setattr(os, "replace", refuse_second)
+    monkeypatch.setattr(os, "replace", replace)
     with pytest.raises(OSError, match="busy"):
         with atomic_directory(out, force=True) as tmp:
             (tmp / "new.png").write_bytes(b"y")
@@ -163,22 +167,3 @@ def test_an_output_folder_may_not_hold_an_input(tmp_path):
         with pytest.raises(UtmrError, match="holds the input"):
             check_not_holding(out, [source])
 
-
-def test_a_failed_move_aside_leaves_the_old_folder_and_nothing_else(tmp_path, monkeypatch):
-    out = tmp_path / "out"
-    with atomic_directory(out) as tmp:
-        (tmp / "old.png").write_bytes(b"x")
-    real_replace = os.replace
-
-    def refuse_moving_out(src, dst):
-        if str(dst).endswith(".old"):
-            raise OSError(1, "Operation not permitted")
-        real_replace(src, dst)
-
-    monkeypatch.setattr(os, "replace", refuse_moving_out)
-    with pytest.raises(OSError, match="not permitted"):
-        with atomic_directory(out, force=True) as tmp:
-            (tmp / "new.png").write_bytes(b"y")
-    monkeypatch.undo()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    assert sorted(p.name for p in out.iterdir()) == [OUTPUT_RECORD, "old.png"]

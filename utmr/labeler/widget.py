@@ -327,7 +327,7 @@ class LabelerWidget(QWidget):
         path to autosave to now (None if it could not be moved: then nothing overwrites it)."""
         try:
             kept = recovery.set_aside(path)
-        except OSError as move_error:
+        except (OSError, UtmrError) as move_error:
             dialogs.error(self, "Cannot restore the unsaved labels",
                           f"{error}\n\nIt could not be moved aside either ({move_error}), so the new labels "
                           "are not autosaved anywhere until you choose a file with Save as.")
